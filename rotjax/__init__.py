@@ -1,0 +1,83 @@
+"""rotjax: 3D rotations in JAX, exact, batched and differentiable everywhere.
+
+Quaternions are ``(..., 4)`` arrays, scalar first ``(w, x, y, z)``, Hamilton product;
+see ``README.md`` and the conventions in the docstrings of each module.
+"""
+
+from rotjax.conversions import (
+    as_6d,
+    as_axis_angle,
+    as_euler,
+    as_matrix,
+    as_rotvec,
+    as_xyzw,
+    exp,
+    from_6d,
+    from_axis_angle,
+    from_euler,
+    from_matrix,
+    from_rotvec,
+    from_xyzw,
+    log,
+)
+from rotjax.quaternion import (
+    angle,
+    canonicalize,
+    conjugate,
+    distance,
+    dot,
+    identity,
+    inverse,
+    multiply,
+    normalize,
+    random,
+    rotate,
+)
+from rotjax.so3 import (
+    hat,
+    left_jacobian,
+    left_jacobian_inverse,
+    right_jacobian,
+    right_jacobian_inverse,
+    vee,
+)
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "__version__",
+    # algebra
+    "multiply",
+    "conjugate",
+    "inverse",
+    "normalize",
+    "canonicalize",
+    "rotate",
+    "identity",
+    "random",
+    "dot",
+    "angle",
+    "distance",
+    # conversions
+    "as_matrix",
+    "from_matrix",
+    "as_rotvec",
+    "from_rotvec",
+    "log",
+    "exp",
+    "as_axis_angle",
+    "from_axis_angle",
+    "as_euler",
+    "from_euler",
+    "as_6d",
+    "from_6d",
+    "as_xyzw",
+    "from_xyzw",
+    # Lie helpers
+    "hat",
+    "vee",
+    "left_jacobian",
+    "right_jacobian",
+    "left_jacobian_inverse",
+    "right_jacobian_inverse",
+]

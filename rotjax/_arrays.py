@@ -1,0 +1,134 @@
+"""Private helpers: shape checks, component split/stack, and safe math.
+
+Every hot path in rotjax works on the components of ``(..., 4)`` and ``(..., 3)`` arrays
+(``q[..., 0]``, ...) rather than on reductions over the last axis: see conventions.md for
+the measurement behind this rule.
+
+The "double where" pattern used throughout: where a formula has a removable singularity
+(``sin(x)/x`` at 0) the branch that is *not* taken still receives a safe input, so that
+neither its value nor its derivative is NaN::
+
+    small = x2 < threshold
+    x2_safe = jnp.where(small, 1.0, x2)            # inner where: a harmless input
+    out = jnp.where(small, series(x2), exact(x2_safe))   # outer where: pick the branch
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+Array = jax.Array
+ArrayLike = Any
+
+
+def as_float_array(x: ArrayLike, name: str) -> Array:
+    """``x`` as a floating JAX array (integers and Python scalars become the default float).
+
+    Raises TypeError for non-numeric input, naming the argument.
+    """
+    if isinstance(x, jax.Array):
+        arr = x
+    else:
+        try:
+            arr = jnp.asarray(x)
+        except (TypeError, ValueError) as err:
+            raise TypeError(
+                f"{name}: expected an array of floats, got {type(x).__name__}"
+            ) from err
+    if jnp.issubdtype(arr.dtype, jnp.complexfloating) or arr.dtype == jnp.bool_:
+        raise TypeError(f"{name}: expected a real floating array, got dtype {arr.dtype}")
+    if not jnp.issubdtype(arr.dtype, jnp.floating):
+        arr = arr.astype(jnp.result_type(float))
+    return arr
+
+
+def check_last(x: ArrayLike, n: int, name: str, what: str = "") -> Array:
+    """Convert ``x`` and check that its trailing axis has size ``n`` (shapes are static,
+    so this raises under ``jit`` too)."""
+    arr = as_float_array(x, name)
+    if arr.ndim < 1 or arr.shape[-1] != n:
+        kind = f" ({what})" if what else ""
+        raise ValueError(f"{name}: expected shape (..., {n}){kind}, got shape {arr.shape}")
+    return arr
+
+
+def check_matrix(x: ArrayLike, name: str) -> Array:
+    """Convert ``x`` and check for a trailing ``(3, 3)``."""
+    arr = as_float_array(x, name)
+    if arr.ndim < 2 or arr.shape[-2:] != (3, 3):
+        raise ValueError(f"{name}: expected shape (..., 3, 3), got shape {arr.shape}")
+    return arr
+
+
+def broadcast_batch(*named: tuple[str, tuple[int, ...]]) -> tuple[int, ...]:
+    """Broadcast leading (batch) shapes, raising ValueError that names the arguments."""
+    try:
+        return tuple(np.broadcast_shapes(*(s for _, s in named)))
+    except ValueError:
+        desc = ", ".join(f"{n} with batch shape {s}" for n, s in named)
+        raise ValueError(
+            f"{' and '.join(n for n, _ in named)}: batch shapes do not broadcast: {desc}"
+        ) from None
+
+
+def promote(*arrays: Array) -> tuple[Array, ...]:
+    """Cast to the common floating dtype."""
+    dtype = jnp.result_type(*arrays)
+    return tuple(a.astype(dtype) for a in arrays)
+
+
+def split4(q: Array) -> tuple[Array, Array, Array, Array]:
+    return q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+
+
+def split3(v: Array) -> tuple[Array, Array, Array]:
+    return v[..., 0], v[..., 1], v[..., 2]
+
+
+def stack(*components: Array) -> Array:
+    """Stack scalar fields into a trailing axis (broadcasting them first)."""
+    comps = jnp.broadcast_arrays(*components)
+    return jnp.stack(comps, axis=-1)
+
+
+def stack_matrix(rows: tuple[tuple[Array, Array, Array], ...]) -> Array:
+    """Stack nine fields, given row by row, into ``(..., 3, 3)``."""
+    flat = [c for row in rows for c in row]
+    out = stack(*flat)
+    return out.reshape(out.shape[:-1] + (3, 3))
+
+
+def eps(dtype: Any) -> float:
+    return float(jnp.finfo(dtype).eps)
+
+
+def taylor_threshold(dtype: Any) -> float:
+    """Squared-angle threshold below which the Taylor branches are used.
+
+    Chosen so that a series truncated after its ``x**6`` term is exact to the dtype's
+    precision (``x**8 / 10! < eps``), and the exact branch, whose autodiff derivative
+    loses about ``eps / x**2`` relative accuracy, is only used where that loss is small.
+    """
+    return 1e-4 if jnp.finfo(dtype).bits == 64 else 2.5e-3
+
+
+def safe_sqrt(x2: Array) -> Array:
+    """``sqrt(x2)`` for ``x2 >= 0`` with a zero (sub)gradient at 0 instead of inf/NaN."""
+    pos = x2 > 0
+    return jnp.where(pos, jnp.sqrt(jnp.where(pos, x2, 1.0)), 0.0)
+
+
+def safe_atan2(y: Array, x: Array) -> Array:
+    """``atan2(y, x)`` whose derivative is 0, not NaN, at ``y = x = 0`` (value 0)."""
+    zero = (x == 0) & (y == 0)
+    return jnp.where(zero, 0.0, jnp.arctan2(y, jnp.where(zero, 1.0, x)))
+
+
+def safe_div(num: Array, den: Array) -> Array:
+    """``num / den`` with 0 where ``den == 0``, and finite derivatives there."""
+    zero = den == 0
+    return jnp.where(zero, 0.0, num / jnp.where(zero, 1.0, den))

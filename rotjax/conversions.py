@@ -1,0 +1,370 @@
+"""Conversions between unit quaternions and the other rotation representations.
+
+Quaternions are ``(..., 4)`` scalar first ``(w, x, y, z)``; see conventions.md for frames
+and ranges. Every function is component-wise, jit-able, and has finite derivatives
+everywhere, including the identity and rotation angles at and near π (Taylor branches
+with the "double where" of :mod:`rotjax._arrays`).
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from rotjax._arrays import (
+    Array,
+    ArrayLike,
+    as_float_array,
+    broadcast_batch,
+    check_last,
+    check_matrix,
+    promote,
+    safe_atan2,
+    safe_sqrt,
+    split3,
+    split4,
+    stack,
+    stack_matrix,
+    taylor_threshold,
+)
+from rotjax.quaternion import _hemisphere_sign, _mul, _normalize
+
+__all__ = [
+    "as_matrix",
+    "from_matrix",
+    "as_rotvec",
+    "from_rotvec",
+    "log",
+    "exp",
+    "as_axis_angle",
+    "from_axis_angle",
+    "as_euler",
+    "from_euler",
+    "as_6d",
+    "from_6d",
+    "as_xyzw",
+    "from_xyzw",
+]
+
+
+# --------------------------------------------------------------------------- matrices
+
+
+def _matrix_entries(q: Array):
+    """The nine entries of the rotation matrix of ``q`` (any non-zero scale).
+
+    ``R = I + s (w K + K²)`` with ``K = hat(vec q)`` and ``s = 2/|q|²``, the expansion of
+    ``v ↦ q ⊗ (0, v) ⊗ q⁻¹``; ``q = 0`` gives the identity (``s = 0``).
+    """
+    w, x, y, z = split4(q)
+    n2 = w * w + x * x + y * y + z * z
+    zero = n2 == 0
+    s = jnp.where(zero, 0.0, 2.0 / jnp.where(zero, 1.0, n2))
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz = x * y, x * z, y * z
+    wx, wy, wz = w * x, w * y, w * z
+    return (
+        (1.0 - s * (yy + zz), s * (xy - wz), s * (xz + wy)),
+        (s * (xy + wz), 1.0 - s * (xx + zz), s * (yz - wx)),
+        (s * (xz - wy), s * (yz + wx), 1.0 - s * (xx + yy)),
+    )
+
+
+def as_matrix(q: ArrayLike) -> Array:
+    """Rotation matrices ``(..., 3, 3)`` of quaternions ``(..., 4)``.
+
+    ``as_matrix(q) @ v == rotate(q, v)``. A non-unit ``q`` is treated as ``q / |q|`` (the
+    zero quaternion as the identity).
+    """
+    q = check_last(q, 4, "q")
+    return stack_matrix(_matrix_entries(q)).astype(q.dtype)
+
+
+def _from_matrix(m: Array) -> Array:
+    m00, m01, m02 = m[..., 0, 0], m[..., 0, 1], m[..., 0, 2]
+    m10, m11, m12 = m[..., 1, 0], m[..., 1, 1], m[..., 1, 2]
+    m20, m21, m22 = m[..., 2, 0], m[..., 2, 1], m[..., 2, 2]
+    tr = m00 + m11 + m22
+    # Shepperd (1978): the four candidates 4·c·q, c ∈ {w, x, y, z}; the one whose large
+    # component 4c² = 1 + tr, 1 + 2 m_ii − tr is biggest (≥ 1 for a rotation, as the four
+    # sum to 4) is normalized. Choosing by the largest of (tr, m00, m11, m22) is the same.
+    use_w = (tr >= m00) & (tr >= m11) & (tr >= m22)
+    use_x = ~use_w & (m00 >= m11) & (m00 >= m22)
+    use_y = ~use_w & ~use_x & (m11 >= m22)
+
+    def pick(cw, cx, cy, cz):
+        return jnp.where(use_w, cw, jnp.where(use_x, cx, jnp.where(use_y, cy, cz)))
+
+    s21, d21 = m21 + m12, m21 - m12
+    s02, d02 = m02 + m20, m02 - m20
+    s10, d10 = m10 + m01, m10 - m01
+    w = pick(1.0 + tr, d21, d02, d10)
+    x = pick(d21, 1.0 + m00 - m11 - m22, s10, s02)
+    y = pick(d02, s10, 1.0 - m00 + m11 - m22, s21)
+    z = pick(d10, s02, s21, 1.0 - m00 - m11 + m22)
+    return _normalize(stack(w, x, y, z))
+
+
+def from_matrix(m: ArrayLike) -> Array:
+    """Quaternions ``(..., 4)`` of rotation matrices ``(..., 3, 3)``.
+
+    Shepperd's four-branch method, robust for every proper rotation (θ near 0, near π,
+    and everything between). The sign is that of the branch (not canonicalized: use
+    :func:`canonicalize`). A matrix that is not orthogonal gives a nearby rotation, not
+    the nearest one; one far from any rotation (for instance 0) may give the identity,
+    never NaN.
+    """
+    m = check_matrix(m, "m")
+    return _from_matrix(m).astype(m.dtype)
+
+
+# --------------------------------------------------------------- rotation vectors
+
+
+def _log(q: Array) -> Array:
+    q = _normalize(q)
+    q = q * _hemisphere_sign(q)[..., None]
+    w, x, y, z = split4(q)
+    s2 = x * x + y * y + z * z
+    small = s2 < taylor_threshold(q.dtype)
+    s2_safe = jnp.where(small, 1.0, s2)
+    s = jnp.sqrt(s2_safe)
+    exact = 2.0 * jnp.arctan2(s, w) / s
+    # θ/s = 2 asin(s)/s for a unit q with w ≥ 0: 2(1 + s²/6 + 3s⁴/40 + 5s⁶/112 + …).
+    series = 2.0 + s2 * (1.0 / 3.0 + s2 * (3.0 / 20.0 + s2 * (5.0 / 56.0)))
+    f = jnp.where(small, series, exact)
+    return stack(f * x, f * y, f * z)
+
+
+def _exp(r: Array) -> Array:
+    x, y, z = split3(r)
+    t2 = x * x + y * y + z * z
+    small = t2 < taylor_threshold(r.dtype)
+    t2_safe = jnp.where(small, 1.0, t2)
+    half = 0.5 * jnp.sqrt(t2_safe)
+    # cos(θ/2) and sin(θ/2)/θ and their Taylor series in θ².
+    c_exact = jnp.cos(half)
+    k_exact = jnp.sin(half) / (2.0 * half)
+    c_series = 1.0 + t2 * (-1.0 / 8.0 + t2 * (1.0 / 384.0 + t2 * (-1.0 / 46080.0)))
+    k_series = 0.5 + t2 * (-1.0 / 48.0 + t2 * (1.0 / 3840.0 + t2 * (-1.0 / 645120.0)))
+    c = jnp.where(small, c_series, c_exact)
+    k = jnp.where(small, k_series, k_exact)
+    return stack(c, k * x, k * y, k * z)
+
+
+def as_rotvec(q: ArrayLike) -> Array:
+    """Rotation vectors ``r = θ n`` ``(..., 3)``, with ``θ ∈ [0, π]`` (the logarithm map).
+
+    ``q`` is normalized and put in the ``w ≥ 0`` hemisphere first; at exactly θ = π the
+    axis sign follows the tie rule of :func:`rotjax.canonicalize`. For a unit ``q`` with
+    ``w ≥ 0``, ``r = 2·atan2(s, w)/s · vec q`` with ``s = |vec q|``; near the identity the
+    factor is the series ``2 asin(s)/s = 2 + s²/3 + 3s⁴/20 + 5s⁶/56``.
+    """
+    q = check_last(q, 4, "q")
+    return _log(q).astype(q.dtype)
+
+
+def from_rotvec(r: ArrayLike) -> Array:
+    """Unit quaternions ``(cos(θ/2), sin(θ/2)/θ · r)`` of rotation vectors ``(..., 3)`` of
+    any length (the exponential map; ``w`` is negative for θ > π)."""
+    r = check_last(r, 3, "r")
+    return _exp(r).astype(r.dtype)
+
+
+log = as_rotvec
+exp = from_rotvec
+
+
+# ------------------------------------------------------------------------- axis-angle
+
+
+def as_axis_angle(q: ArrayLike) -> tuple[Array, Array]:
+    """``(axis (..., 3), angle (...))``, unit axis and ``angle ∈ [0, π]``.
+
+    ``q`` is normalized and put in the ``w ≥ 0`` hemisphere (the tie rule of
+    :func:`rotjax.canonicalize` at π). At the identity the axis is undefined: it is
+    ``(1, 0, 0)`` there, with zero derivative.
+    """
+    q = check_last(q, 4, "q")
+    q = _normalize(q)
+    q = q * _hemisphere_sign(q)[..., None]
+    w, x, y, z = split4(q)
+    s2 = x * x + y * y + z * z
+    zero = s2 == 0
+    inv = jnp.where(zero, 0.0, 1.0 / jnp.sqrt(jnp.where(zero, 1.0, s2)))
+    axis = stack(jnp.where(zero, 1.0, x * inv), y * inv, z * inv)
+    ang = 2.0 * safe_atan2(safe_sqrt(s2), w)
+    return axis.astype(q.dtype), ang.astype(q.dtype)
+
+
+def _unit3_or(v: Array, fallback: Array) -> Array:
+    """``v / |v|``, or ``fallback`` (a unit ``(..., 3)``) where ``v = 0``."""
+    x, y, z = split3(v)
+    n2 = x * x + y * y + z * z
+    zero = n2 == 0
+    inv = 1.0 / jnp.sqrt(jnp.where(zero, 1.0, n2))
+    return jnp.where(zero[..., None], fallback, v * inv[..., None])
+
+
+def from_axis_angle(axis: ArrayLike, angle: ArrayLike) -> Array:
+    """Unit quaternions ``(cos(a/2), sin(a/2) n)`` for ``axis (..., 3)`` and ``angle (...)``.
+
+    The axis is normalized (a zero axis is taken as ``(1, 0, 0)``, matching
+    :func:`as_axis_angle` at the identity); any angle, in radians.
+    """
+    axis = check_last(axis, 3, "axis")
+    angle = as_float_array(angle, "angle")
+    broadcast_batch(("axis", axis.shape[:-1]), ("angle", angle.shape))
+    axis, angle = promote(axis, angle)
+    n = _unit3_or(axis, jnp.asarray([1.0, 0.0, 0.0], axis.dtype))
+    half = 0.5 * angle
+    s = jnp.sin(half)
+    nx, ny, nz = split3(n)
+    return stack(jnp.cos(half), s * nx, s * ny, s * nz)
+
+
+# ------------------------------------------------------------------------------ Euler
+
+
+def _parse_seq(seq: object) -> tuple[list[int], bool]:
+    """Validate a scipy Euler ``seq`` and return (axis indices, extrinsic)."""
+    ok = isinstance(seq, str) and len(seq) == 3
+    if ok:
+        extrinsic = all(c in "xyz" for c in seq)
+        intrinsic = all(c in "XYZ" for c in seq)
+        ok = (extrinsic or intrinsic) and seq[0] != seq[1] and seq[1] != seq[2]
+    if not ok:
+        raise ValueError(
+            f"seq: expected 3 axes from 'xyz' (extrinsic) or 'XYZ' (intrinsic), no two "
+            f"consecutive axes equal, such as 'xyz', 'ZYX' or 'zxz'; got {seq!r}"
+        )
+    return ["xyz".index(c) for c in seq.lower()], extrinsic
+
+
+def _elementary(axis: int, a: Array) -> Array:
+    half = 0.5 * a
+    c, s = jnp.cos(half), jnp.sin(half)
+    zero = jnp.zeros_like(c)
+    comps = [c, zero, zero, zero]
+    comps[axis + 1] = s
+    return stack(*comps)
+
+
+def from_euler(seq: str, angles: ArrayLike) -> Array:
+    """Quaternions ``(..., 4)`` from Euler angles ``(..., 3)`` in radians.
+
+    ``seq`` is one of scipy's strings: lower case extrinsic (``"xyz"``: about the fixed
+    x, then y, then z, so ``q = q_z ⊗ q_y ⊗ q_x``), upper case intrinsic (``"XYZ"``: about
+    the moving axes, ``q = q_X ⊗ q_Y ⊗ q_Z``); 6 Tait–Bryan and 6 proper Euler sequences
+    each. Agrees with ``scipy.spatial.transform.Rotation.from_euler`` (which is scalar
+    last).
+    """
+    axes, extrinsic = _parse_seq(seq)
+    angles = check_last(angles, 3, "angles", "one angle per axis of seq")
+    qs = [_elementary(ax, angles[..., i]) for i, ax in enumerate(axes)]
+    if extrinsic:
+        return _mul(qs[2], _mul(qs[1], qs[0]))
+    return _mul(_mul(qs[0], qs[1]), qs[2])
+
+
+def as_euler(q: ArrayLike, seq: str) -> Array:
+    """Euler angles ``(..., 3)`` in radians for scipy's ``seq`` strings.
+
+    The quaternion method of Bernardes and Viollet, "Quaternion to Euler angles
+    conversion: a direct, general and computationally efficient method", PLoS ONE 17(11),
+    2022 (the algorithm scipy uses): no matrix, all 12 sequences. Ranges, as scipy's:
+    the first and third angles in ``[−π, π]``, the second in ``[0, π]`` (proper Euler) or
+    ``[−π/2, π/2]`` (Tait–Bryan). In gimbal lock (second angle within 1e-7 of a
+    singular value) the third angle is set to 0 and the first carries the whole rotation,
+    as scipy does (without its warning); the result still reproduces the rotation and
+    its derivatives are finite there. Scale-invariant in ``q``.
+    """
+    axes, extrinsic = _parse_seq(seq)
+    q = check_last(q, 4, "q")
+    if not extrinsic:
+        axes = axes[::-1]
+    i, j, k = axes
+    symmetric = i == k
+    if symmetric:
+        k = 3 - i - j
+    sign = float((i - j) * (j - k) * (k - i) // 2)
+    comp = [q[..., 1], q[..., 2], q[..., 3]]
+    w = q[..., 0]
+    if symmetric:
+        a, b, c, d = w, comp[i], comp[j], comp[k] * sign
+    else:
+        a = w - comp[j]
+        b = comp[i] + comp[k] * sign
+        c = comp[j] + w
+        d = comp[k] * sign - comp[i]
+    half_sum = safe_atan2(b, a)
+    half_diff = safe_atan2(d, c)
+    mid = 2.0 * safe_atan2(safe_sqrt(c * c + d * d), safe_sqrt(a * a + b * b))
+    case1 = jnp.abs(mid) <= 1e-7
+    case2 = jnp.abs(mid - jnp.pi) <= 1e-7
+    regular = ~(case1 | case2)
+    locked = jnp.where(case1, 2.0 * half_sum, 2.0 * half_diff * (-1.0 if extrinsic else 1.0))
+    first = jnp.where(regular, half_sum - half_diff, 0.0 if not extrinsic else locked)
+    third = jnp.where(regular, half_sum + half_diff, locked if not extrinsic else 0.0)
+    if not symmetric:
+        third = third * sign
+        mid = mid - 0.5 * jnp.pi
+    # ``first`` goes to angle 0 for extrinsic sequences and to angle 2 for intrinsic ones.
+    out = [first, mid, third] if extrinsic else [third, mid, first]
+    out = [(x + jnp.pi) % (2.0 * jnp.pi) - jnp.pi for x in out]
+    return stack(*out).astype(q.dtype)
+
+
+# --------------------------------------------------------------------------------- 6D
+
+
+def as_6d(q: ArrayLike) -> Array:
+    """The continuous 6D representation (Zhou et al., CVPR 2019) ``(..., 6)``: the first
+    column of ``as_matrix(q)``, then the second."""
+    q = check_last(q, 4, "q")
+    (m00, m01, _), (m10, m11, _), (m20, m21, _) = _matrix_entries(q)
+    return stack(m00, m10, m20, m01, m11, m21).astype(q.dtype)
+
+
+def _cross(a: Array, b: Array) -> Array:
+    ax, ay, az = split3(a)
+    bx, by, bz = split3(b)
+    return stack(ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx)
+
+
+def from_6d(x: ArrayLike) -> Array:
+    """Quaternions from 6D ``(..., 6)`` by Gram–Schmidt (Zhou et al. 2019, eq. 16).
+
+    ``b1 = a1/|a1|``, ``b2 = normalize(a2 − (b1·a2) b1)``, ``b3 = b1 × b2``, then
+    :func:`from_matrix` of ``[b1 b2 b3]``. Differentiable; degenerate input stays finite:
+    ``a1 = 0`` uses ``b1 = (1, 0, 0)``, and ``a2 ∥ b1`` uses a fixed vector perpendicular
+    to ``b1``.
+    """
+    x = check_last(x, 6, "x")
+    a1, a2 = x[..., :3], x[..., 3:]
+    ex = jnp.asarray([1.0, 0.0, 0.0], x.dtype)
+    ey = jnp.asarray([0.0, 1.0, 0.0], x.dtype)
+    b1 = _unit3_or(a1, ex)
+    d = b1[..., 0] * a2[..., 0] + b1[..., 1] * a2[..., 1] + b1[..., 2] * a2[..., 2]
+    u = a2 - d[..., None] * b1
+    # A vector perpendicular to b1: b1 × e for the basis vector e least aligned with b1.
+    e = jnp.where((jnp.abs(b1[..., 0]) < 0.9)[..., None], ex, ey)
+    perp = _unit3_or(_cross(b1, e), ey)
+    b2 = _unit3_or(u, perp)
+    b3 = _cross(b1, b2)
+    m = jnp.stack([b1, b2, b3], axis=-1)
+    return _from_matrix(m).astype(x.dtype)
+
+
+# ------------------------------------------------------------------------------ interop
+
+
+def as_xyzw(q: ArrayLike) -> Array:
+    """Scalar-last ``(x, y, z, w)`` for scipy, roma and jax.scipy. Shape ``(..., 4)``."""
+    q = check_last(q, 4, "q")
+    return stack(q[..., 1], q[..., 2], q[..., 3], q[..., 0])
+
+
+def from_xyzw(q: ArrayLike) -> Array:
+    """Scalar-first ``(w, x, y, z)`` from scalar-last ``(x, y, z, w)``."""
+    q = check_last(q, 4, "q")
+    return stack(q[..., 3], q[..., 0], q[..., 1], q[..., 2])

@@ -1,0 +1,212 @@
+"""Quaternion algebra: the one implementation of each operation, reused everywhere.
+
+Quaternions are ``(..., 4)`` arrays, scalar first ``(w, x, y, z)``, with the Hamilton
+product (``i² = j² = k² = ijk = −1``). Unit quaternions represent rotations, and ``q`` and
+``−q`` are the same rotation. Leading dimensions broadcast as in NumPy; results keep the
+input dtype. All functions are written component-wise (no reductions over the size-4
+axis) and are safe under ``jit``, ``vmap``, ``grad``, ``jacfwd``, ``jacrev``, ``hessian``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+from rotjax._arrays import (
+    Array,
+    ArrayLike,
+    broadcast_batch,
+    check_last,
+    safe_atan2,
+    safe_sqrt,
+    split3,
+    split4,
+    stack,
+)
+
+__all__ = [
+    "multiply",
+    "conjugate",
+    "inverse",
+    "normalize",
+    "canonicalize",
+    "rotate",
+    "identity",
+    "random",
+    "dot",
+    "angle",
+    "distance",
+]
+
+
+def _check_pair(a: ArrayLike, b: ArrayLike, na: str, nb: str, sa: int, sb: int):
+    a = check_last(a, sa, na)
+    b = check_last(b, sb, nb)
+    broadcast_batch((na, a.shape[:-1]), (nb, b.shape[:-1]))
+    return a, b
+
+
+def _mul(p: Array, q: Array) -> Array:
+    pw, px, py, pz = split4(p)
+    qw, qx, qy, qz = split4(q)
+    return stack(
+        pw * qw - px * qx - py * qy - pz * qz,
+        pw * qx + px * qw + py * qz - pz * qy,
+        pw * qy - px * qz + py * qw + pz * qx,
+        pw * qz + px * qy - py * qx + pz * qw,
+    )
+
+
+def _conj(q: Array) -> Array:
+    w, x, y, z = split4(q)
+    return stack(w, -x, -y, -z)
+
+
+def _norm2(q: Array) -> Array:
+    w, x, y, z = split4(q)
+    return w * w + x * x + y * y + z * z
+
+
+def _normalize(q: Array) -> Array:
+    n2 = _norm2(q)
+    zero = n2 == 0
+    inv = jax.lax.rsqrt(jnp.where(zero, 1.0, n2).astype(q.dtype))
+    w, x, y, z = split4(q)
+    return stack(
+        jnp.where(zero, 1.0, w * inv),
+        jnp.where(zero, 0.0, x * inv),
+        jnp.where(zero, 0.0, y * inv),
+        jnp.where(zero, 0.0, z * inv),
+    ).astype(q.dtype)
+
+
+def _hemisphere_sign(q: Array) -> Array:
+    """+1 or −1 (dtype of ``q``): the sign that puts ``q`` into the canonical hemisphere,
+    ``w > 0``, or for ``w = 0`` the first non-zero of ``x, y, z`` positive (scipy's rule)."""
+    w, x, y, z = split4(q)
+    neg = (w < 0) | (
+        (w == 0) & ((x < 0) | ((x == 0) & ((y < 0) | ((y == 0) & (z < 0)))))
+    )
+    return jnp.where(neg, -1.0, 1.0).astype(q.dtype)
+
+
+def _rotate(q: Array, v: Array) -> Array:
+    # v' = v + w t + u × t with t = 2 u × v: the expansion of q ⊗ (0, v) ⊗ q* for unit q.
+    w, x, y, z = split4(q)
+    vx, vy, vz = split3(v)
+    tx = 2.0 * (y * vz - z * vy)
+    ty = 2.0 * (z * vx - x * vz)
+    tz = 2.0 * (x * vy - y * vx)
+    return stack(
+        vx + w * tx + (y * tz - z * ty),
+        vy + w * ty + (z * tx - x * tz),
+        vz + w * tz + (x * ty - y * tx),
+    )
+
+
+def _angle(q: Array) -> Array:
+    w, x, y, z = split4(q)
+    s = safe_sqrt(x * x + y * y + z * z)
+    return 2.0 * safe_atan2(s, jnp.abs(w))
+
+
+def multiply(p: ArrayLike, q: ArrayLike) -> Array:
+    """Hamilton product ``p ⊗ q``: the rotation that applies ``q`` first, then ``p``.
+
+    Shapes ``(..., 4)`` and ``(..., 4)`` broadcast to ``(..., 4)``.
+    ``as_matrix(multiply(p, q)) == as_matrix(p) @ as_matrix(q)``.
+    """
+    p, q = _check_pair(p, q, "p", "q", 4, 4)
+    return _mul(p, q)
+
+
+def conjugate(q: ArrayLike) -> Array:
+    """``(w, −x, −y, −z)``; the inverse rotation for unit ``q``. Shape ``(..., 4)``."""
+    return _conj(check_last(q, 4, "q"))
+
+
+def inverse(q: ArrayLike) -> Array:
+    """``q* / |q|²``, the multiplicative inverse, also for non-unit ``q``.
+
+    Shape ``(..., 4)``. The zero quaternion has no inverse; it maps to zero (finite, with
+    zero derivatives) rather than NaN.
+    """
+    q = check_last(q, 4, "q")
+    n2 = _norm2(q)
+    zero = n2 == 0
+    inv = jnp.where(zero, 0.0, 1.0 / jnp.where(zero, 1.0, n2))
+    return _conj(q) * inv[..., None]
+
+
+def normalize(q: ArrayLike) -> Array:
+    """``q / |q|``; the zero quaternion maps to the identity ``(1, 0, 0, 0)``, never NaN.
+
+    Shape ``(..., 4)``. The derivative is that of ``q / |q|`` (zero at ``q = 0``).
+    """
+    return _normalize(check_last(q, 4, "q"))
+
+
+def canonicalize(q: ArrayLike) -> Array:
+    """The representative of ``±q`` with ``w > 0``; for ``w = 0``, the first non-zero of
+    ``x, y, z`` is positive (scipy's tie rule). Shape ``(..., 4)``."""
+    q = check_last(q, 4, "q")
+    return q * _hemisphere_sign(q)[..., None]
+
+
+def rotate(q: ArrayLike, v: ArrayLike) -> Array:
+    """Rotate vectors: ``vec(q ⊗ (0, v) ⊗ q*)`` for unit ``q`` (active rotation).
+
+    Shapes ``q (..., 4)`` and ``v (..., 3)`` broadcast to ``(..., 3)``;
+    ``rotate(q, v) == as_matrix(q) @ v``. ``q`` must be a unit quaternion (a non-unit one
+    also scales; normalize first if unsure).
+    """
+    q, v = _check_pair(q, v, "q", "v", 4, 3)
+    return _rotate(q, v)
+
+
+def identity(shape: tuple[int, ...] | int = (), dtype: Any = None) -> Array:
+    """Identity quaternions ``(1, 0, 0, 0)`` of shape ``shape + (4,)``."""
+    shape = (shape,) if isinstance(shape, int) else tuple(shape)
+    dtype = jnp.result_type(float) if dtype is None else dtype
+    return jnp.zeros(shape + (4,), dtype).at[..., 0].set(1.0)
+
+
+def random(key: Array, shape: tuple[int, ...] | int = (), dtype: Any = None) -> Array:
+    """Uniformly distributed (Haar) random rotations of shape ``shape + (4,)``.
+
+    A normalized 4D standard normal is uniform on S³ (and so on SO(3)); the result is not
+    canonicalized. ``key`` is a JAX PRNG key (``jax.random.key`` or ``PRNGKey``).
+    """
+    shape = (shape,) if isinstance(shape, int) else tuple(shape)
+    dtype = jnp.result_type(float) if dtype is None else dtype
+    return _normalize(jax.random.normal(key, shape + (4,), dtype))
+
+
+def dot(p: ArrayLike, q: ArrayLike) -> Array:
+    """4D dot product ``p · q``; shapes ``(..., 4)`` broadcast to ``(...)``."""
+    p, q = _check_pair(p, q, "p", "q", 4, 4)
+    pw, px, py, pz = split4(p)
+    qw, qx, qy, qz = split4(q)
+    return pw * qw + px * qx + py * qy + pz * qz
+
+
+def angle(q: ArrayLike) -> Array:
+    """Rotation angle ``θ = 2·atan2(|vec q|, |w|)`` in ``[0, π]``, shape ``(...)``.
+
+    Stable at 0 and π (no ``acos``) and independent of the scale of ``q``. The angle is a
+    cone at θ = 0 and at θ = π, where it has no derivative: there the gradient is the zero
+    subgradient, never NaN.
+    """
+    return _angle(check_last(q, 4, "q"))
+
+
+def distance(p: ArrayLike, q: ArrayLike) -> Array:
+    """Geodesic distance on SO(3): the rotation angle of ``p* ⊗ q``, in ``[0, π]``.
+
+    ``2·atan2(|vec(p* ⊗ q)|, |w(p* ⊗ q)|)`` (conventions.md); invariant under ``p → −p``
+    and ``q → −q``; zero subgradient at 0 and π (see :func:`angle`).
+    """
+    p, q = _check_pair(p, q, "p", "q", 4, 4)
+    return _angle(_mul(_conj(p), q))

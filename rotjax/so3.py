@@ -1,0 +1,125 @@
+"""SO(3) Lie-group helpers on rotation vectors ``r = θ n`` of shape ``(..., 3)``.
+
+With ``K = hat(r)`` and ``θ = |r|`` (Rodrigues; e.g. Chirikjian, *Stochastic Models,
+Information Theory, and Lie Groups*, vol. 2, 2012, §10.2, or Solà, Deray and Atchuthan,
+"A micro Lie theory for state estimation in robotics", 2018, eqs. 143–146)::
+
+    J_l(r)    = I + (1 − cos θ)/θ² K + (θ − sin θ)/θ³ K²
+    J_l(r)⁻¹  = I − K/2 + (1/θ² − cot(θ/2)/(2θ)) K²
+    J_r(r)    = J_l(−r),   J_r(r)⁻¹ = J_l(−r)⁻¹
+
+so that ``exp(r + δ) ≈ exp(J_l(r) δ) ⊗ exp(r) ≈ exp(r) ⊗ exp(J_r(r) δ)`` and, for a curve
+``exp(r(t))``, ``ω_space = J_l(r) ṙ`` and ``ω_body = J_r(r) ṙ``. ``K² = r rᵀ − θ² I`` keeps
+everything component-wise. Near θ = 0 the coefficients use their Taylor series in θ²
+(double where), so values and all derivatives are finite at the identity.
+
+``J_l`` is singular at θ = 2π k (k ≥ 1), where ``J_l⁻¹`` does not exist; there the
+inverse returns large finite values instead of inf (the ``sin(θ/2)`` in ``cot`` is kept
+away from 0).
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from rotjax._arrays import (
+    Array,
+    ArrayLike,
+    check_last,
+    check_matrix,
+    split3,
+    stack,
+    stack_matrix,
+    taylor_threshold,
+)
+
+__all__ = [
+    "hat",
+    "vee",
+    "left_jacobian",
+    "right_jacobian",
+    "left_jacobian_inverse",
+    "right_jacobian_inverse",
+]
+
+
+def hat(v: ArrayLike) -> Array:
+    """The skew-symmetric matrix ``(..., 3, 3)`` with ``hat(v) @ u == cross(v, u)``."""
+    v = check_last(v, 3, "v")
+    x, y, z = split3(v)
+    zero = jnp.zeros_like(x)
+    return stack_matrix(((zero, -z, y), (z, zero, -x), (-y, x, zero)))
+
+
+def vee(m: ArrayLike) -> Array:
+    """The inverse of :func:`hat`: ``(m21, m02, m10)`` of ``(..., 3, 3)``; for a matrix
+    that is not skew-symmetric, the vector of its skew part ``(m − mᵀ)/2``."""
+    m = check_matrix(m, "m")
+    return stack(
+        0.5 * (m[..., 2, 1] - m[..., 1, 2]),
+        0.5 * (m[..., 0, 2] - m[..., 2, 0]),
+        0.5 * (m[..., 1, 0] - m[..., 0, 1]),
+    )
+
+
+def _coefficients(r: Array, inverse: bool) -> tuple[Array, Array, Array]:
+    """``(a, b, t²)``: ``J = I + a K + b K²`` (left Jacobian or its inverse)."""
+    x, y, z = split3(r)
+    t2 = x * x + y * y + z * z
+    small = t2 < taylor_threshold(r.dtype)
+    t2s = jnp.where(small, 1.0, t2)
+    t = jnp.sqrt(t2s)
+    if inverse:
+        a = jnp.full_like(t2, -0.5)
+        half = 0.5 * t
+        sh = jnp.sin(half)
+        tiny = jnp.finfo(r.dtype).tiny ** 0.5
+        sh = jnp.where(jnp.abs(sh) < tiny, jnp.where(sh < 0, -tiny, tiny), sh)
+        b_exact = 1.0 / t2s - jnp.cos(half) / (2.0 * t * sh)
+        # 1/θ² − cot(θ/2)/(2θ) = 1/12 + θ²/720 + θ⁴/30240 + θ⁶/1209600 + …
+        b_series = 1.0 / 12.0 + t2 * (1.0 / 720.0 + t2 * (1.0 / 30240.0 + t2 / 1209600.0))
+        b = jnp.where(small, b_series, b_exact)
+    else:
+        a_exact = (1.0 - jnp.cos(t)) / t2s
+        b_exact = (t - jnp.sin(t)) / (t2s * t)
+        # (1 − cos θ)/θ² and (θ − sin θ)/θ³ by their series.
+        a_series = 0.5 + t2 * (-1.0 / 24.0 + t2 * (1.0 / 720.0 - t2 / 40320.0))
+        b_series = 1.0 / 6.0 + t2 * (-1.0 / 120.0 + t2 * (1.0 / 5040.0 - t2 / 362880.0))
+        a = jnp.where(small, a_series, a_exact)
+        b = jnp.where(small, b_series, b_exact)
+    return a, b, t2
+
+
+def _jacobian(r: Array, inverse: bool, sign: float) -> Array:
+    """``I + a K + b K²`` with ``K = hat(sign · r)``, ``K² = r rᵀ − θ² I``."""
+    a, b, t2 = _coefficients(r, inverse)
+    a = sign * a
+    x, y, z = split3(r)
+    d = 1.0 - b * t2
+    return stack_matrix(
+        (
+            (d + b * x * x, -a * z + b * x * y, a * y + b * x * z),
+            (a * z + b * x * y, d + b * y * y, -a * x + b * y * z),
+            (-a * y + b * x * z, a * x + b * y * z, d + b * z * z),
+        )
+    ).astype(r.dtype)
+
+
+def left_jacobian(r: ArrayLike) -> Array:
+    """``J_l(r)`` ``(..., 3, 3)``: ``exp(r + δ) ≈ exp(J_l(r) δ) ⊗ exp(r)``."""
+    return _jacobian(check_last(r, 3, "r"), inverse=False, sign=1.0)
+
+
+def right_jacobian(r: ArrayLike) -> Array:
+    """``J_r(r) = J_l(−r)`` ``(..., 3, 3)``: ``exp(r + δ) ≈ exp(r) ⊗ exp(J_r(r) δ)``."""
+    return _jacobian(check_last(r, 3, "r"), inverse=False, sign=-1.0)
+
+
+def left_jacobian_inverse(r: ArrayLike) -> Array:
+    """``J_l(r)⁻¹`` ``(..., 3, 3)``; exact for θ < 2π (see the module docstring)."""
+    return _jacobian(check_last(r, 3, "r"), inverse=True, sign=1.0)
+
+
+def right_jacobian_inverse(r: ArrayLike) -> Array:
+    """``J_r(r)⁻¹ = J_l(−r)⁻¹`` ``(..., 3, 3)``; exact for θ < 2π."""
+    return _jacobian(check_last(r, 3, "r"), inverse=True, sign=-1.0)
