@@ -275,8 +275,14 @@ def as_euler(q: ArrayLike, seq: str) -> Array:
     the first and third angles in ``[−π, π]``, the second in ``[0, π]`` (proper Euler) or
     ``[−π/2, π/2]`` (Tait–Bryan). In gimbal lock (second angle within 1e-7 of a
     singular value) the third angle is set to 0 and the first carries the whole rotation,
-    as scipy does (without its warning); the result still reproduces the rotation and
-    its derivatives are finite there. Scale-invariant in ``q``.
+    as scipy does (without its warning); its derivatives are finite there.
+
+    One deliberate difference: scipy declares gimbal lock when the second angle is within
+    1e-7 rad of 0 or π, and zeroing the third angle there moves the rotation by up to
+    about 2e-7 rad. rotjax uses ``min(1e-7, 16 eps)`` (3.6e-15 in float64), so the
+    angles it returns always reproduce the rotation to the dtype's precision; between
+    the two thresholds its angles are the regular ones (ill-conditioned but exact as a
+    rotation) where scipy's are locked. Scale-invariant in ``q``.
     """
     axes, extrinsic = _parse_seq(seq)
     q = check_last(q, 4, "q")
@@ -299,8 +305,9 @@ def as_euler(q: ArrayLike, seq: str) -> Array:
     half_sum = safe_atan2(b, a)
     half_diff = safe_atan2(d, c)
     mid = 2.0 * safe_atan2(safe_sqrt(c * c + d * d), safe_sqrt(a * a + b * b))
-    case1 = jnp.abs(mid) <= 1e-7
-    case2 = jnp.abs(mid - jnp.pi) <= 1e-7
+    lock = min(1e-7, 16 * float(jnp.finfo(q.dtype).eps))
+    case1 = jnp.abs(mid) <= lock
+    case2 = jnp.abs(mid - jnp.pi) <= lock
     regular = ~(case1 | case2)
     locked = jnp.where(case1, 2.0 * half_sum, 2.0 * half_diff * (-1.0 if extrinsic else 1.0))
     first = jnp.where(regular, half_sum - half_diff, 0.0 if not extrinsic else locked)
@@ -310,7 +317,9 @@ def as_euler(q: ArrayLike, seq: str) -> Array:
         mid = mid - 0.5 * jnp.pi
     # ``first`` goes to angle 0 for extrinsic sequences and to angle 2 for intrinsic ones.
     out = [first, mid, third] if extrinsic else [third, mid, first]
-    out = [(x + jnp.pi) % (2.0 * jnp.pi) - jnp.pi for x in out]
+    # Each angle lies in [−2π, 2π]; one wrap brings it into [−π, π] (±π kept as they are).
+    out = [jnp.where(x > jnp.pi, x - 2 * jnp.pi, jnp.where(x < -jnp.pi, x + 2 * jnp.pi, x))
+           for x in out]
     return stack(*out).astype(q.dtype)
 
 

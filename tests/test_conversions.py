@@ -1,0 +1,208 @@
+"""rotjax.conversions against scipy.spatial.transform (float64 to 1e-12 on random inputs
+and on the shells near 0 and π), and round trips in float32 and float64."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from _cases import TOL, from_xyzw, quat_err, quats, rot_dist, to_xyzw, unit
+from hypothesis import given
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+from test_quaternion import rotations
+
+import rotjax as rj
+
+Q = quats(seed=11)
+SEQS = ["xyz", "xzy", "yxz", "yzx", "zxy", "zyx", "xyx", "xzx", "yxy", "yzy", "zxz", "zyz"]
+ALL_SEQS = SEQS + [s.upper() for s in SEQS]
+
+
+def _name(dtype) -> str:
+    return jnp.dtype(dtype).name
+
+
+def _scipy(q):
+    return Rotation.from_quat(to_xyzw(np.asarray(q, float)))
+
+
+# ------------------------------------------------------------------- float64 vs scipy
+
+
+def test_as_matrix_matches_scipy(x64):
+    np.testing.assert_allclose(rj.as_matrix(jnp.asarray(Q)), _scipy(Q).as_matrix(), atol=1e-12)
+
+
+def test_as_matrix_of_non_unit_quaternion_is_a_rotation(x64):
+    q = jnp.asarray(Q) * 3.7
+    np.testing.assert_allclose(rj.as_matrix(q), _scipy(Q).as_matrix(), atol=1e-12)
+    np.testing.assert_array_equal(rj.as_matrix(jnp.zeros(4)), np.eye(3))
+
+
+def test_from_matrix_matches_scipy(x64):
+    m = _scipy(Q).as_matrix()
+    got = rj.from_matrix(jnp.asarray(m))
+    assert quat_err(got, Q) < 1e-12
+    assert quat_err(got, from_xyzw(Rotation.from_matrix(m).as_quat())) < 1e-12
+
+
+def test_from_matrix_every_branch(dtype):
+    # Rotations that make each of w, x, y, z the largest component pick each branch.
+    eye = np.eye(4)
+    rng = np.random.default_rng(5)
+    q = unit(eye[None] * 3 + 0.3 * rng.normal(size=(50, 4, 4))).reshape(-1, 4)
+    q = np.concatenate([q, quats(seed=6)])
+    m = jnp.asarray(_scipy(q).as_matrix(), dtype)
+    assert quat_err(rj.from_matrix(m), q) < 4 * TOL[_name(dtype)]
+
+
+def test_rotvec_matches_scipy(x64):
+    np.testing.assert_allclose(rj.as_rotvec(jnp.asarray(Q)), _scipy(Q).as_rotvec(), atol=1e-12)
+    r = _scipy(Q).as_rotvec()
+    r = np.concatenate([r, r * 3.0, r * 30.0])  # any length, past π and 2π
+    want = from_xyzw(Rotation.from_rotvec(r).as_quat())
+    np.testing.assert_allclose(rj.from_rotvec(jnp.asarray(r)), want, atol=1e-12)
+    assert rj.log is rj.as_rotvec and rj.exp is rj.from_rotvec
+
+
+def test_as_rotvec_range_and_tie_at_pi(x64):
+    r = np.asarray(rj.as_rotvec(jnp.asarray(Q)))
+    assert np.all(np.linalg.norm(r, axis=-1) <= np.pi + 1e-15)
+    half_turns = np.array([[0.0, -1.0, 0.0, 0.0], [0.0, 0.0, -0.6, -0.8], [0.0, 0.0, 0.0, -1]])
+    got = np.asarray(rj.as_rotvec(jnp.asarray(half_turns)))
+    np.testing.assert_allclose(got, _scipy(half_turns).as_rotvec(), atol=1e-15)
+    np.testing.assert_allclose(got, np.pi * np.array([[1, 0, 0], [0, 0.6, 0.8], [0, 0, 1]]))
+
+
+def test_axis_angle(x64):
+    axis, ang = rj.as_axis_angle(jnp.asarray(Q))
+    r = _scipy(Q).as_rotvec()
+    np.testing.assert_allclose(axis * ang[..., None], r, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(axis, axis=-1), 1.0, atol=1e-15)
+    np.testing.assert_allclose(ang, _scipy(Q).magnitude(), atol=1e-12)
+    back = rj.from_axis_angle(axis, ang)
+    assert quat_err(back, Q) < 1e-12
+    # the identity: axis x by convention; a zero axis reads as x
+    a0, t0 = rj.as_axis_angle(jnp.asarray([1.0, 0, 0, 0]))
+    np.testing.assert_array_equal(a0, [1.0, 0, 0])
+    assert float(t0) == 0.0
+    np.testing.assert_allclose(rj.from_axis_angle(jnp.zeros(3), 0.5), Q[:0].sum(0) + [
+        np.cos(0.25), np.sin(0.25), 0, 0])
+    # unnormalized axes, broadcast angles
+    q = rj.from_axis_angle(jnp.asarray([[0.0, 0.0, 2.0]]), jnp.asarray([0.1, 0.2, 0.3]))
+    assert q.shape == (3, 4)
+    np.testing.assert_allclose(q[:, 3], np.sin(np.array([0.05, 0.1, 0.15])), atol=1e-15)
+
+
+@pytest.mark.parametrize("seq", ALL_SEQS)
+def test_euler_matches_scipy(x64, seq):
+    rs = _scipy(Q)
+    want = rs.as_euler(seq, suppress_warnings=True)
+    got = np.asarray(rj.as_euler(jnp.asarray(Q), seq))
+    # Away from gimbal lock the angles agree to 1e-12.
+    mid = want[:, 1] if seq[0].lower() == seq[2].lower() else want[:, 1] + np.pi / 2
+    regular = (np.abs(mid) > 1e-6) & (np.abs(mid - np.pi) > 1e-6)
+    assert regular.sum() > len(Q) // 2
+    err = np.abs(got - want)
+    err = np.minimum(err, 2 * np.pi - err)  # ±π are the same angle
+    assert np.max(err[regular]) < 1e-12
+    # Everywhere, including gimbal lock, the rotation round-trips.
+    assert rot_dist(rj.from_euler(seq, jnp.asarray(got)), Q) < 1e-9
+    # from_euler matches scipy
+    angles = np.random.default_rng(3).uniform(-np.pi, np.pi, size=(64, 3))
+    want_q = from_xyzw(Rotation.from_euler(seq, angles).as_quat())
+    assert quat_err(rj.from_euler(seq, jnp.asarray(angles)), want_q) < 1e-12
+
+
+@pytest.mark.parametrize("seq", ["xyz", "ZYX", "zxz", "YXY"])
+def test_euler_gimbal_lock_follows_scipy(x64, seq):
+    symmetric = seq[0].lower() == seq[2].lower()
+    mids = [0.0, np.pi] if symmetric else [np.pi / 2, -np.pi / 2]
+    angles = np.array([[0.4, m, -0.9] for m in mids] + [[-2.5, m, 1.3] for m in mids])
+    rot = Rotation.from_euler(seq, angles)
+    with pytest.warns(UserWarning, match="Gimbal"):
+        want = rot.as_euler(seq)
+    got = np.asarray(rj.as_euler(jnp.asarray(from_xyzw(rot.as_quat())), seq))
+    np.testing.assert_allclose(got, want, atol=1e-9)
+    np.testing.assert_array_equal(got[:, 2], 0.0)  # the third angle is set to 0
+    assert rot_dist(rj.from_euler(seq, jnp.asarray(got)), from_xyzw(rot.as_quat())) < 1e-9
+
+
+def test_6d(dtype):
+    q = jnp.asarray(Q, dtype)
+    x = rj.as_6d(q)
+    m = np.asarray(rj.as_matrix(q))
+    np.testing.assert_allclose(x[..., :3], m[..., :, 0], atol=1e-7)
+    np.testing.assert_allclose(x[..., 3:], m[..., :, 1], atol=1e-7)
+    assert quat_err(rj.from_6d(x), Q) < 4 * TOL[_name(dtype)]
+    # Gram–Schmidt of a perturbed, scaled input gives the nearest-in-GS-sense rotation
+    noisy = 2.5 * x + 0.01 * jnp.asarray(np.random.default_rng(0).normal(size=x.shape), dtype)
+    mm = np.asarray(rj.as_matrix(rj.from_6d(noisy)), float)
+    np.testing.assert_allclose(mm @ np.swapaxes(mm, -1, -2), np.broadcast_to(np.eye(3), mm.shape),
+                               atol=10 * TOL[_name(dtype)])
+    np.testing.assert_allclose(mm[..., :, 0], unit(np.asarray(noisy[..., :3], float)),
+                               atol=10 * TOL[_name(dtype)])
+    # degenerate input stays finite and is a rotation
+    bad = jnp.asarray([[0.0] * 6, [1.0, 0, 0, 2.0, 0, 0], [0, 0, 0, 0, 1.0, 0]], dtype)
+    out = rj.from_6d(bad)
+    assert np.all(np.isfinite(out))
+    np.testing.assert_allclose(np.linalg.norm(out, axis=-1), 1.0, atol=1e-6)
+
+
+def test_xyzw_interop(x64):
+    q = jnp.asarray(Q)
+    np.testing.assert_array_equal(rj.as_xyzw(q), to_xyzw(Q))
+    np.testing.assert_array_equal(rj.from_xyzw(rj.as_xyzw(q)), Q)
+    np.testing.assert_allclose(
+        _scipy(Q).as_matrix(), Rotation.from_quat(np.asarray(rj.as_xyzw(q))).as_matrix()
+    )
+
+
+# ---------------------------------------------------------------- float32 round trips
+
+
+def test_round_trips_float32():
+    q = jnp.asarray(Q, jnp.float32)
+    q64 = np.asarray(q, float)
+    assert rot_dist(rj.exp(rj.log(q)), q64) < 2e-6
+    assert rot_dist(rj.from_matrix(rj.as_matrix(q)), q64) < 2e-6
+    for seq in ["xyz", "ZYX", "zxz"]:
+        assert rot_dist(rj.from_euler(seq, rj.as_euler(q, seq)), q64) < 4e-6
+    # against scipy on the same float32 inputs
+    np.testing.assert_allclose(rj.as_matrix(q), _scipy(q64).as_matrix(), atol=4e-7)
+    np.testing.assert_allclose(rj.as_rotvec(q), _scipy(q64).as_rotvec(), atol=2e-6)
+
+
+# ------------------------------------------------------------------ property tests
+
+
+@given(rotations)
+def test_property_round_trips(q):
+    with jax.enable_x64(True):
+        qj = jnp.asarray(q)
+        assert quat_err(rj.exp(rj.log(qj)), q) < 1e-14
+        assert quat_err(rj.from_matrix(rj.as_matrix(qj)), q) < 1e-14
+        assert quat_err(rj.from_6d(rj.as_6d(qj)), q) < 1e-14
+        np.testing.assert_allclose(rj.log(qj), _scipy(q).as_rotvec(), atol=1e-12)
+        np.testing.assert_allclose(rj.as_matrix(qj), _scipy(q).as_matrix(), atol=1e-12)
+
+
+@given(rotations, st.sampled_from(ALL_SEQS))
+def test_property_euler_round_trip(q, seq):
+    with jax.enable_x64(True):
+        e = rj.as_euler(jnp.asarray(q), seq)
+        assert rot_dist(rj.from_euler(seq, e), q) < 1e-9
+        e = np.asarray(e)
+        assert np.all(np.abs(e) <= np.pi + 1e-12)
+
+
+@given(st.tuples(*[st.floats(-1, 1)] * 3), st.one_of(st.just(0.0), st.floats(-12, 0.49)))
+def test_property_log_inverts_exp(axis, u):
+    with jax.enable_x64(True):
+        a = np.asarray(axis)
+        if np.linalg.norm(a) < 1e-3:
+            a = np.array([0.0, 0.0, 1.0])
+        r = unit(a) * (0.0 if u == 0.0 else 10.0**u)  # |r| < π
+        np.testing.assert_allclose(rj.log(rj.exp(jnp.asarray(r))), r, atol=1e-14)

@@ -1,0 +1,192 @@
+"""The algebra of rotjax.quaternion, against scipy.spatial.transform as the oracle."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from _cases import TOL, from_xyzw, quat_err, quats, to_xyzw
+from hypothesis import given
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+
+import rotjax as rj
+
+Q = quats(seed=1)
+P = quats(seed=2)
+
+
+def _name(dtype) -> str:
+    return jnp.dtype(dtype).name
+
+
+def test_multiply_matches_scipy_composition(dtype):
+    p, q = jnp.asarray(P, dtype), jnp.asarray(Q, dtype)
+    got = rj.multiply(p, q)
+    assert got.dtype == dtype
+    want = from_xyzw((Rotation.from_quat(to_xyzw(P)) * Rotation.from_quat(to_xyzw(Q))).as_quat())
+    assert quat_err(got, want) < 4 * TOL[_name(dtype)]
+    # Hamilton product, component for component (not only up to sign).
+    i, j, k = (jnp.asarray(v, dtype) for v in np.eye(4)[1:])
+    assert np.allclose(rj.multiply(i, j), k) and np.allclose(rj.multiply(j, i), -k)
+    assert np.allclose(rj.multiply(i, i), [-1, 0, 0, 0])
+
+
+def test_multiply_is_matrix_product(dtype):
+    p, q = jnp.asarray(P, dtype), jnp.asarray(Q, dtype)
+    lhs = rj.as_matrix(rj.multiply(p, q))
+    rhs = rj.as_matrix(p) @ rj.as_matrix(q)
+    assert np.max(np.abs(lhs - rhs)) < 4 * TOL[_name(dtype)]
+
+
+def test_rotate_matches_scipy_and_matrix(dtype):
+    v = np.random.default_rng(3).normal(size=(len(Q), 3))
+    q = jnp.asarray(Q, dtype)
+    got = rj.rotate(q, jnp.asarray(v, dtype))
+    want = Rotation.from_quat(to_xyzw(Q)).apply(v)
+    scale = np.max(np.abs(v))
+    assert np.max(np.abs(got - want)) < 8 * TOL[_name(dtype)] * scale
+    via_matrix = jnp.einsum("...ij,...j->...i", rj.as_matrix(q), jnp.asarray(v, dtype))
+    assert np.max(np.abs(got - via_matrix)) < 8 * TOL[_name(dtype)] * scale
+
+
+def test_rotate_broadcasts():
+    q = rj.random(jax.random.key(0), (5, 1))
+    v = jnp.ones((1, 7, 3))
+    assert rj.rotate(q, v).shape == (5, 7, 3)
+    assert rj.multiply(q, rj.identity(7)).shape == (5, 7, 4)
+
+
+def test_conjugate_inverse_normalize(dtype):
+    q = jnp.asarray(Q, dtype)
+    assert quat_err(rj.multiply(q, rj.conjugate(q)), np.tile([1.0, 0, 0, 0], (len(Q), 1))) < (
+        4 * TOL[_name(dtype)]
+    )
+    scaled = q * jnp.asarray(np.linspace(0.1, 30.0, len(Q))[:, None], dtype)
+    prod = rj.multiply(scaled, rj.inverse(scaled))
+    assert np.max(np.abs(prod - jnp.asarray([1.0, 0, 0, 0], dtype))) < 8 * TOL[_name(dtype)]
+    assert np.max(np.abs(rj.normalize(scaled) - q)) < 4 * TOL[_name(dtype)]
+    zero = jnp.zeros((3, 4), dtype)
+    np.testing.assert_array_equal(rj.normalize(zero), np.tile([1.0, 0, 0, 0], (3, 1)))
+    np.testing.assert_array_equal(rj.inverse(zero), np.zeros((3, 4)))
+
+
+def test_canonicalize_matches_scipy_tie_rule(x64):
+    ties = np.array(
+        [
+            [0.0, -1.0, 0.0, 0.0],
+            [0.0, 0.0, -1.0, 0.0],
+            [0.0, 0.0, 0.0, -1.0],
+            [0.0, 0.0, -0.6, 0.8],
+            [0.0, -0.6, 0.8, 0.0],
+            [-1.0, 0.0, 0.0, 0.0],
+        ]
+    )
+    q = np.concatenate([Q, ties])
+    got = rj.canonicalize(jnp.asarray(q))
+    want = from_xyzw(Rotation.from_quat(to_xyzw(q)).as_quat(canonical=True))
+    np.testing.assert_allclose(got, want, atol=1e-15)
+    assert np.all(np.asarray(got)[:, 0] >= 0)
+
+
+def test_angle_and_distance_match_scipy(dtype):
+    p, q = jnp.asarray(P, dtype), jnp.asarray(Q, dtype)
+    rq = Rotation.from_quat(to_xyzw(np.asarray(q, float)))
+    rp = Rotation.from_quat(to_xyzw(np.asarray(p, float)))
+    tol = 4 * TOL[_name(dtype)]
+    assert np.max(np.abs(rj.angle(q) - rq.magnitude())) < tol
+    assert np.max(np.abs(rj.distance(p, q) - (rp.inv() * rq).magnitude())) < tol
+    # invariant under sign flips, symmetric, zero on itself, in [0, π]
+    d = rj.distance(p, q)
+    np.testing.assert_allclose(rj.distance(-p, q), d, atol=tol)
+    np.testing.assert_allclose(rj.distance(q, p), d, atol=tol)
+    assert np.max(rj.distance(q, -q)) < tol
+    assert np.all((d >= 0) & (d <= np.pi))
+
+
+def test_angle_shells_are_exact(x64):
+    # The atan2 form is accurate where acos(|w|) loses half the digits.
+    theta = np.array([0.0, 1e-12, 1e-8, 1e-4, np.pi - 1e-4, np.pi - 1e-8, np.pi])
+    q = np.stack([np.cos(theta / 2), np.sin(theta / 2), 0 * theta, 0 * theta], -1)
+    np.testing.assert_allclose(rj.angle(jnp.asarray(q)), theta, rtol=1e-14, atol=1e-15)
+
+
+def test_dot(dtype):
+    p, q = jnp.asarray(P, dtype), jnp.asarray(Q, dtype)
+    np.testing.assert_allclose(rj.dot(p, q), np.sum(P * Q, -1), atol=4 * TOL[_name(dtype)])
+
+
+def test_identity_and_random(dtype):
+    e = rj.identity((2, 3), dtype)
+    assert e.shape == (2, 3, 4) and e.dtype == dtype
+    np.testing.assert_array_equal(e[..., 0], 1.0)
+    np.testing.assert_array_equal(rj.identity(4, dtype)[..., 1:], 0.0)
+    q = rj.random(jax.random.key(7), (20000,), dtype)
+    assert q.shape == (20000, 4) and q.dtype == dtype
+    np.testing.assert_allclose(np.linalg.norm(np.asarray(q, float), axis=-1), 1.0, atol=1e-6)
+    # Haar measure: E[q qᵀ] = I/4, and the rotation angle has density (1 − cos θ)/π, whose
+    # mean is π/2 + 2/π.
+    second = np.einsum("ni,nj->ij", np.asarray(q, float), np.asarray(q, float)) / len(q)
+    np.testing.assert_allclose(second, np.eye(4) / 4, atol=0.01)
+    assert abs(float(jnp.mean(rj.angle(q))) - (np.pi / 2 + 2 / np.pi)) < 0.02
+    # the old-style uint32 key works too
+    assert rj.random(jax.random.PRNGKey(0), 3).shape == (3, 4)
+
+
+def test_jit_and_vmap_agree():
+    p = rj.random(jax.random.key(1), (16,))
+    q = rj.random(jax.random.key(2), (16,))
+    np.testing.assert_allclose(jax.jit(rj.multiply)(p, q), rj.multiply(p, q), atol=1e-7)
+    np.testing.assert_allclose(jax.vmap(rj.distance)(p, q), rj.distance(p, q), atol=1e-7)
+
+
+# ------------------------------------------------------------------ property tests
+
+
+def _rotation_strategy():
+    """Unit quaternions: uniform, the shells near 0 and π (exact 0 and π always drawn
+    first by hypothesis' shrinking), with a random sign."""
+    axis = st.tuples(*[st.floats(-1, 1)] * 3).filter(lambda a: sum(x * x for x in a) > 1e-4)
+    small = st.one_of(st.just(0.0), st.floats(-12, -1).map(lambda u: 10.0**u))
+    near_pi = st.one_of(st.just(np.pi), st.floats(-12, -1).map(lambda u: np.pi - 10.0**u))
+    any_angle = st.floats(0.0, np.pi)
+    theta = st.one_of(small, near_pi, any_angle)
+
+    def build(args):
+        a, t, flip = args
+        a = np.asarray(a) / np.linalg.norm(a)
+        q = np.concatenate([[np.cos(t / 2)], np.sin(t / 2) * a])
+        return -q if flip else q
+
+    return st.tuples(axis, theta, st.booleans()).map(build)
+
+
+rotations = _rotation_strategy()
+
+
+@given(rotations, rotations)
+def test_property_composition_and_distance(p, q):
+    with jax.enable_x64(True):
+        pj, qj = jnp.asarray(p), jnp.asarray(q)
+        lhs = rj.as_matrix(rj.multiply(pj, qj))
+        assert np.max(np.abs(lhs - rj.as_matrix(pj) @ rj.as_matrix(qj))) < 1e-14
+        d = float(rj.distance(pj, qj))
+        want = (Rotation.from_quat(to_xyzw(p)).inv() * Rotation.from_quat(to_xyzw(q))).magnitude()
+        assert abs(d - want) < 1e-12
+        assert abs(float(rj.distance(-pj, qj)) - d) < 1e-15
+        assert abs(float(rj.angle(rj.multiply(rj.conjugate(pj), qj))) - d) < 1e-15
+
+
+@given(rotations, st.tuples(*[st.floats(-10, 10)] * 3))
+def test_property_rotate_is_isometry(q, v):
+    with jax.enable_x64(True):
+        out = np.asarray(rj.rotate(jnp.asarray(q), jnp.asarray(v)))
+        assert abs(np.linalg.norm(out) - np.linalg.norm(v)) < 1e-13
+        want = Rotation.from_quat(to_xyzw(q)).apply(np.asarray(v))
+        np.testing.assert_allclose(out, want, atol=1e-13)
+
+
+@pytest.mark.parametrize("fn", [rj.normalize, rj.canonicalize, rj.angle, rj.conjugate])
+def test_float64_input_stays_float64(x64, fn):
+    assert fn(jnp.asarray(Q)).dtype == jnp.float64
