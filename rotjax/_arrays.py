@@ -90,16 +90,24 @@ def split3(v: Array) -> tuple[Array, Array, Array]:
 
 
 def stack(*components: Array) -> Array:
-    """Stack scalar fields into a trailing axis (broadcasting them first)."""
+    """Stack scalar fields into a trailing axis (broadcasting them first).
+
+    XLA fuses the stack into one loop but evaluates each column's expression separately,
+    so a factor shared by several columns (an atan2, a sine) is recomputed per column:
+    scale a sliced ``(..., 3)`` block by ``factor[..., None]`` instead.
+    """
     comps = jnp.broadcast_arrays(*components)
     return jnp.stack(comps, axis=-1)
 
 
 def stack_matrix(rows: tuple[tuple[Array, Array, Array], ...]) -> Array:
-    """Stack nine fields, given row by row, into ``(..., 3, 3)``."""
-    flat = [c for row in rows for c in row]
-    out = stack(*flat)
-    return out.reshape(out.shape[:-1] + (3, 3))
+    """Stack nine fields, given row by row, into ``(..., 3, 3)``.
+
+    Row by row on purpose: XLA:CPU leaves a nine-input concatenate unfused (11 kernels,
+    twice the time of ``as_matrix`` stacked as three rows of three, measured by
+    ``benchmarks/core.py``).
+    """
+    return jnp.stack([stack(*row) for row in rows], axis=-2)
 
 
 def eps(dtype: Any) -> float:

@@ -19,6 +19,7 @@ from rotjax._arrays import (
     check_matrix,
     promote,
     safe_atan2,
+    safe_div,
     safe_sqrt,
     split3,
     split4,
@@ -91,17 +92,20 @@ def _from_matrix(m: Array) -> Array:
     use_x = ~use_w & (m00 >= m11) & (m00 >= m22)
     use_y = ~use_w & ~use_x & (m11 >= m22)
 
-    def pick(cw, cx, cy, cz):
-        return jnp.where(use_w, cw, jnp.where(use_x, cx, jnp.where(use_y, cy, cz)))
-
     s21, d21 = m21 + m12, m21 - m12
     s02, d02 = m02 + m20, m02 - m20
     s10, d10 = m10 + m01, m10 - m01
-    w = pick(1.0 + tr, d21, d02, d10)
-    x = pick(d21, 1.0 + m00 - m11 - m22, s10, s02)
-    y = pick(d02, s10, 1.0 - m00 + m11 - m22, s21)
-    z = pick(d10, s02, s21, 1.0 - m00 - m11 + m22)
-    return _normalize(stack(w, x, y, z))
+    # Whole candidate vectors picked by where (2 kernels; per-component picks take 5).
+    cand_w = stack(1.0 + tr, d21, d02, d10)
+    cand_x = stack(d21, 1.0 + m00 - m11 - m22, s10, s02)
+    cand_y = stack(d02, s10, 1.0 - m00 + m11 - m22, s21)
+    cand_z = stack(d10, s02, s21, 1.0 - m00 - m11 + m22)
+    q = jnp.where(
+        use_w[..., None],
+        cand_w,
+        jnp.where(use_x[..., None], cand_x, jnp.where(use_y[..., None], cand_y, cand_z)),
+    )
+    return _normalize(q)
 
 
 def from_matrix(m: ArrayLike) -> Array:
@@ -132,7 +136,8 @@ def _log(q: Array) -> Array:
     # θ/s = 2 asin(s)/s for a unit q with w ≥ 0: 2(1 + s²/6 + 3s⁴/40 + 5s⁶/112 + …).
     series = 2.0 + s2 * (1.0 / 3.0 + s2 * (3.0 / 20.0 + s2 * (5.0 / 56.0)))
     f = jnp.where(small, series, exact)
-    return stack(f * x, f * y, f * z)
+    # One broadcast multiply, not stack(f*x, f*y, f*z), which would evaluate f thrice.
+    return f[..., None] * q[..., 1:]
 
 
 def _exp(r: Array) -> Array:
@@ -148,7 +153,7 @@ def _exp(r: Array) -> Array:
     k_series = 0.5 + t2 * (-1.0 / 48.0 + t2 * (1.0 / 3840.0 + t2 * (-1.0 / 645120.0)))
     c = jnp.where(small, c_series, c_exact)
     k = jnp.where(small, k_series, k_exact)
-    return stack(c, k * x, k * y, k * z)
+    return jnp.concatenate([c[..., None], k[..., None] * r], axis=-1)
 
 
 def as_rotvec(q: ArrayLike) -> Array:
@@ -286,6 +291,9 @@ def as_euler(q: ArrayLike, seq: str) -> Array:
     """
     axes, extrinsic = _parse_seq(seq)
     q = check_last(q, 4, "q")
+    # The angles do not depend on the sign of q (mod 2π); w ≥ 0 keeps the atan2s below
+    # away from ±π near the identity, where their differences would lose precision.
+    q = q * _hemisphere_sign(q)[..., None]
     if not extrinsic:
         axes = axes[::-1]
     i, j, k = axes
@@ -302,19 +310,28 @@ def as_euler(q: ArrayLike, seq: str) -> Array:
         b = comp[i] + comp[k] * sign
         c = comp[j] + w
         d = comp[k] * sign - comp[i]
-    half_sum = safe_atan2(b, a)
-    half_diff = safe_atan2(d, c)
-    mid = 2.0 * safe_atan2(safe_sqrt(c * c + d * d), safe_sqrt(a * a + b * b))
+    hyp_ab = safe_sqrt(a * a + b * b)
+    hyp_cd = safe_sqrt(c * c + d * d)
+    mid = 2.0 * safe_atan2(hyp_cd, hyp_ab)
     lock = min(1e-7, 16 * float(jnp.finfo(q.dtype).eps))
     case1 = jnp.abs(mid) <= lock
     case2 = jnp.abs(mid - jnp.pi) <= lock
     regular = ~(case1 | case2)
+    # Double where: in lock, the atan2 that is not used gets a harmless input, so its
+    # (huge, near-singular) derivatives cannot turn into 0·inf.
+    one, zero = jnp.ones_like(a), jnp.zeros_like(a)
+    half_sum = safe_atan2(jnp.where(case2, zero, b), jnp.where(case2, one, a))
+    half_diff = safe_atan2(jnp.where(case1, zero, d), jnp.where(case1, one, c))
     locked = jnp.where(case1, 2.0 * half_sum, 2.0 * half_diff * (-1.0 if extrinsic else 1.0))
     first = jnp.where(regular, half_sum - half_diff, 0.0 if not extrinsic else locked)
     third = jnp.where(regular, half_sum + half_diff, locked if not extrinsic else 0.0)
     if not symmetric:
         third = third * sign
-        mid = mid - 0.5 * jnp.pi
+        # mid − π/2 = 2·atan2(C − A, C + A) with C − A = (C² − A²)/(C + A) and
+        # C² − A² = 4(w q_j − sign q_i q_k): no cancellation near the identity.
+        ca = hyp_cd + hyp_ab
+        diff = 4.0 * (w * comp[j] - sign * comp[i] * comp[k])
+        mid = 2.0 * safe_atan2(safe_div(diff, ca), ca)
     # ``first`` goes to angle 0 for extrinsic sequences and to angle 2 for intrinsic ones.
     out = [first, mid, third] if extrinsic else [third, mid, first]
     # Each angle lies in [−2π, 2π]; one wrap brings it into [−π, π] (±π kept as they are).

@@ -109,7 +109,8 @@ def _rotate(q: Array, v: Array) -> Array:
 def _angle(q: Array) -> Array:
     w, x, y, z = split4(q)
     s = safe_sqrt(x * x + y * y + z * z)
-    return 2.0 * safe_atan2(s, jnp.abs(w))
+    # |w| as sign(w)·w: the zero subgradient at w = 0 (θ = π), where jnp.abs gives 1.
+    return 2.0 * safe_atan2(s, jnp.sign(w) * w)
 
 
 def multiply(p: ArrayLike, q: ArrayLike) -> Array:
