@@ -8,6 +8,7 @@ with the "double where" of :mod:`rotjax._arrays`).
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 from rotjax._arrays import (
@@ -85,27 +86,35 @@ def _from_matrix(m: Array) -> Array:
     m10, m11, m12 = m[..., 1, 0], m[..., 1, 1], m[..., 1, 2]
     m20, m21, m22 = m[..., 2, 0], m[..., 2, 1], m[..., 2, 2]
     tr = m00 + m11 + m22
-    # Shepperd (1978): the four candidates 4·c·q, c ∈ {w, x, y, z}; the one whose large
-    # component 4c² = 1 + tr, 1 + 2 m_ii − tr is biggest (≥ 1 for a rotation, as the four
-    # sum to 4) is normalized. Choosing by the largest of (tr, m00, m11, m22) is the same.
+    # Shepperd, "Quaternion from rotation matrix", J. Guidance and Control 1(3), 1978: for
+    # a rotation, the candidates 4c·q (c ∈ {w, x, y, z}) have large component
+    # t_c = 4c² = 1 + tr, 1 + 2 m_ii − tr. The t_c sum to 4 for *any* matrix, so the
+    # largest is ≥ 1, and q = cand · ½ t_c^(−1/2) is finite and exact for rotations.
+    # The largest t_c is the one of the largest of (tr, m00, m11, m22).
     use_w = (tr >= m00) & (tr >= m11) & (tr >= m22)
     use_x = ~use_w & (m00 >= m11) & (m00 >= m22)
     use_y = ~use_w & ~use_x & (m11 >= m22)
-
     s21, d21 = m21 + m12, m21 - m12
     s02, d02 = m02 + m20, m02 - m20
     s10, d10 = m10 + m01, m10 - m01
-    # Whole candidate vectors picked by where (2 kernels; per-component picks take 5).
-    cand_w = stack(1.0 + tr, d21, d02, d10)
-    cand_x = stack(d21, 1.0 + m00 - m11 - m22, s10, s02)
-    cand_y = stack(d02, s10, 1.0 - m00 + m11 - m22, s21)
-    cand_z = stack(d10, s02, s21, 1.0 - m00 - m11 + m22)
-    q = jnp.where(
-        use_w[..., None],
-        cand_w,
-        jnp.where(use_x[..., None], cand_x, jnp.where(use_y[..., None], cand_y, cand_z)),
+    tw, tx = 1.0 + tr, 1.0 + m00 - m11 - m22
+    ty, tz = 1.0 - m00 + m11 - m22, 1.0 - m00 - m11 + m22
+
+    def pick(a, b, c, d, vectors=False):
+        uw, ux, uy = (u[..., None] if vectors else u for u in (use_w, use_x, use_y))
+        return jnp.where(uw, a, jnp.where(ux, b, jnp.where(uy, c, d)))
+
+    # Whole candidate vectors picked by where, one scale: as fast as jaxlie's from_matrix
+    # (benchmarks/core.py); a full normalization instead costs 1.6x.
+    cand = pick(
+        stack(tw, d21, d02, d10),
+        stack(d21, tx, s10, s02),
+        stack(d02, s10, ty, s21),
+        stack(d10, s02, s21, tz),
+        vectors=True,
     )
-    return _normalize(q)
+    t = pick(tw, tx, ty, tz)
+    return cand * (0.5 * jax.lax.rsqrt(t))[..., None]
 
 
 def from_matrix(m: ArrayLike) -> Array:
@@ -113,9 +122,11 @@ def from_matrix(m: ArrayLike) -> Array:
 
     Shepperd's four-branch method, robust for every proper rotation (θ near 0, near π,
     and everything between). The sign is that of the branch (not canonicalized: use
-    :func:`canonicalize`). A matrix that is not orthogonal gives a nearby rotation, not
-    the nearest one; one far from any rotation (for instance 0) may give the identity,
-    never NaN.
+    :func:`canonicalize`). The result is unit for rotation matrices (to rounding); a
+    matrix that is not orthogonal gives a quaternion of a nearby rotation that is not
+    exactly unit (normalize it, or build the matrix with :func:`from_6d`'s
+    Gram–Schmidt); any finite matrix, even 0 (which gives the identity), gives a finite
+    result.
     """
     m = check_matrix(m, "m")
     return _from_matrix(m).astype(m.dtype)
