@@ -1,0 +1,290 @@
+r"""Two-key interpolants: slerp, nlerp, onlerp, the exact retiming, and exp-map lerps.
+
+All take unit quaternions ``q0, q1 (..., 4)`` (or rotation vectors ``(..., 3)``) and ``t``,
+which broadcasts element-wise against the leading dimensions (it adds no axis). ``t = 0``
+gives ``q0`` and ``t = 1`` gives ``q1`` as rotations; ``shortest=True`` (the default)
+first replaces ``q1`` by ``−q1`` when ``q0·q1 < 0`` (the seed's §7 neighborhood), so the
+result at ``t = 1`` may be ``−q1``. ``shortest=False`` keeps the double cover: the path
+follows the quaternions as given on S³, so one segment may turn the body by up to 2π
+(joints whose range exceeds π).
+
+**slerp without trigonometry.** With the 4D angle ``φ = acos(q0·q1)``, ``h = φ/2`` and
+``σ = 2t − 1``, slerp is a rotation by ``σh`` in the plane of the orthonormal pair
+``M = (q0 + q1)/(2 cos h)``, ``D = (q1 − q0)/(2 sin h)``::
+
+    slerp(t) = cos(σh) M + sin(σh) D
+             ∝ (1 − τ²)(q0 + q1) + 2κ cos h (q1 − q0),   τ = tan(σh/2) = κ sin h
+
+(the half-angle tangent substitution ``cos = (1 − τ²)/(1 + τ²)``, ``sin = 2τ/(1 + τ²)``;
+the common factors drop out in the final normalization). With ``T = tan(h/2) =
+sin h/(1 + cos h)``, ``τ = tan(σ·atan T)``, so ``κ = σ·A(T²)·P(σ²T²A²)/(1 + cos h)``
+where ``A(u) = atan(√u)/√u`` and ``P(v) = tan(√v)/√v`` are short near-minimax polynomials
+on ``u ≤ tan²(π/8)`` and ``v ≤ (π/8)²`` (:mod:`rotjax._fits`). Only ``cos h =
+√((1 + q0·q1)/2)`` and ``sin² h = (1 − q0·q1)/2`` enter, so there is no ``acos``, no
+``sin`` and no division by ``sin φ``: the same expression is exact and smooth at
+``q0 = ±q1``. For ``shortest=False`` (4D angles up to π) the arc is first split at its
+midpoint ``M = (q0 + q1)/|q0 + q1|`` and the short formula runs on the half that holds
+``t`` (keys ``q0, M`` or ``M, q1``, 4D angle ≤ π/2, with ``cos h`` of the half taken from
+``|q0 + q1|/2``, which is exact for nearly opposite keys by Sterbenz's lemma).
+
+The exact retiming follows from the same coefficients: ``nlerp((1 − t') q0 + t' q1) =
+slerp(t)`` for ``t' = ½(1 + 2κ cos h/(1 − τ²))`` (seed §7: correct the speed, not the
+path).
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from rotjax import _fits
+from rotjax._arrays import (
+    Array,
+    ArrayLike,
+    as_float_array,
+    broadcast_batch,
+    check_last,
+    promote,
+    safe_sqrt,
+    split4,
+)
+from rotjax.conversions import _exp, _log
+from rotjax.neighborhood import expmap_neighbors
+from rotjax.quaternion import _normalize
+from rotjax.reference import alexa_neighbors
+
+__all__ = ["slerp", "nlerp", "onlerp", "nlerp_retime", "expmap_lerp", "log_lerp"]
+
+NEIGHBORHOODS = ("shortest", "none", "alexa")
+
+
+def _poly(coeffs: tuple[float, ...], x: Array) -> Array:
+    """Horner evaluation, coefficients in increasing powers."""
+    acc = jnp.full_like(x, coeffs[-1])
+    for c in reversed(coeffs[:-1]):
+        acc = acc * x + c
+    return acc
+
+
+def _prepare(q0: ArrayLike, q1: ArrayLike, t: ArrayLike):
+    q0 = check_last(q0, 4, "q0")
+    q1 = check_last(q1, 4, "q1")
+    t = as_float_array(t, "t")
+    broadcast_batch(("q0", q0.shape[:-1]), ("q1", q1.shape[:-1]), ("t", t.shape))
+    q0, q1, t = promote(q0, q1, t)
+    return q0, q1, t
+
+
+def _dot(p: Array, q: Array) -> Array:
+    pw, px, py, pz = split4(p)
+    qw, qx, qy, qz = split4(q)
+    return pw * qw + px * qx + py * qy + pz * qz
+
+
+def _hemisphere(q0: Array, q1: Array, shortest: bool) -> tuple[Array, Array]:
+    """``(s, s·(q0·q1))``: the sign ``s = ±1`` that puts ``s·q1`` in ``q0``'s hemisphere
+    (always +1 for ``shortest=False``). Callers fold ``s`` into the weight of ``q1``
+    rather than flipping ``q1``: measured, the flipped copy made XLA:CPU's fused nlerp
+    2-3x slower."""
+    d = _dot(q0, q1)
+    if not shortest:
+        return jnp.ones_like(d), d
+    s = jnp.where(d < 0, -1.0, 1.0).astype(d.dtype)
+    return s, d * s
+
+
+def _slerp_coefficients(d: Array, t: Array) -> tuple[Array, Array]:
+    """``(α, β)`` with ``slerp(a, b, t) ∝ α (a + b) + β (b − a)`` for keys with
+    ``d = a·b ≥ 0`` (4D angle ≤ π/2; the module docstring derives it)."""
+    f32 = jnp.finfo(d.dtype).bits <= 32
+    atan_c = _fits.ATAN_F32 if f32 else _fits.ATAN_F64
+    tan_c = _fits.TAN_F32 if f32 else _fits.TAN_F64
+    sigma = 2.0 * t - 1.0
+    sh2 = 0.5 * (1.0 - d)  # sin² h
+    c = jnp.sqrt(0.5 * (1.0 + d))  # cos h
+    opc = 1.0 + c
+    u = sh2 / (opc * opc)  # T² = tan²(h/2) ≤ tan²(π/8)
+    a = _poly(atan_c, u)  # atan(T)/T
+    p = _poly(tan_c, sigma * sigma * u * a * a)  # tan(x)/x at x = σ atan(T)
+    kappa = sigma * a * p / opc  # τ = tan(σh/2) = κ sin h
+    return 1.0 - kappa * kappa * sh2, 2.0 * kappa * c
+
+
+def _unit_interval(t: Array) -> tuple[Array, Array]:
+    """``(k, f)`` with ``t = k + f``, ``k ∈ {−1, 0, 1}`` and ``f ∈ [0, 1]`` for
+    ``t ∈ [−1, 2]``: extrapolation reuses the formula on the neighbouring arcs."""
+    k = jnp.clip(jnp.floor(t), -1.0, 1.0)
+    k = jnp.where(t == 1.0, 0.0, k)  # keep t = 1 on the arc [q0, q1]
+    return k, t - k
+
+
+def _pair_weights(k: Array, wa: Array, wb: Array, d: Array) -> tuple[Array, Array]:
+    """Weights on ``(q0, q1)`` of ``wa·a + wb·b`` for the arc ``(a, b)`` number ``k``:
+    ``(q0, q1)`` for ``k = 0``, ``(q1, q2)`` for ``k = 1`` and ``(q₋₁, q0)`` for ``k = −1``,
+    where ``q2 = 2d q1 − q0`` and ``q₋₁ = 2d q0 − q1`` continue the great circle at the
+    same spacing (``d = q0·q1``: the Chebyshev recurrence of ``cos kφ``)."""
+    a0 = jnp.where(k > 0, -wb, jnp.where(k < 0, wb + 2.0 * d * wa, wa))
+    a1 = jnp.where(k > 0, wa + 2.0 * d * wb, jnp.where(k < 0, -wa, wb))
+    return a0, a1
+
+
+def _long_halves(q0: Array, q1: Array, t: Array):
+    """For ``shortest=False``: the half arc holding ``t``, as ``(a, b, t_half, d_half,
+    m_scale)`` with ``M = (q0 + q1)·m_scale`` and ``d_half = a·b = |q0 + q1|/2``."""
+    s = q0 + q1
+    sw, sx, sy, sz = split4(s)
+    n2 = sw * sw + sx * sx + sy * sy + sz * sz
+    d_half = 0.5 * safe_sqrt(n2)  # cos(φ/2) ≥ 0
+    zero = n2 == 0
+    m_scale = jnp.where(zero, 0.0, 1.0 / jnp.sqrt(jnp.where(zero, 1.0, n2)))
+    m = s * m_scale[..., None]
+    first = (t <= 0.5)[..., None]
+    a = jnp.where(first, q0, m)
+    b = jnp.where(first, m, q1)
+    t_half = jnp.where(t <= 0.5, 2.0 * t, 2.0 * t - 1.0)
+    return a, b, t_half, d_half, m_scale
+
+
+def _combine(q0: Array, q1: Array, a0: Array, a1: Array) -> Array:
+    return _normalize(a0[..., None] * q0 + a1[..., None] * q1)
+
+
+def slerp(q0: ArrayLike, q1: ArrayLike, t: ArrayLike, shortest: bool = True) -> Array:
+    """Spherical linear interpolation (Shoemake 1985), ``(..., 4)``.
+
+    ``q0 (q0* q1)^t``: the geodesic at constant angular speed. Evaluated without
+    trigonometric calls (module docstring): in float32 within 1e-6 per component of the
+    float64 result for ``t ∈ [0, 1]`` (``shortest=True``, and ``shortest=False`` for 4D
+    angles up to π − 1e-3), in float64 within about 1e-14. Finite values and gradients
+    everywhere, including ``q0 = ±q1`` and keys a half turn apart.
+
+    ``t`` outside ``[0, 1]`` extrapolates along the same great circle at the same speed,
+    exactly for ``t ∈ [−1, 2]`` (the formula runs on the neighbouring arcs
+    ``[q₋₁, q0]`` and ``[q1, q2]``); beyond that the point stays on the circle but the
+    polynomials leave their range and the speed drifts. With ``shortest=False``, keys with 4D angle
+    near π (``q1 ≈ −q0``) make the long great circle ill-conditioned: the plane of
+    ``q0, q1`` is then undefined, and at exactly ``q1 = −q0`` the result is the identity.
+    """
+    q0, q1, t = _prepare(q0, q1, t)
+    k, f = _unit_interval(t)
+    if shortest:
+        s, d = _hemisphere(q0, q1, shortest)
+        alpha, beta = _slerp_coefficients(d, f)
+        a0, a1 = _pair_weights(k, alpha - beta, alpha + beta, d)
+        return _combine(q0, q1, a0, a1 * s)
+    # The arc k as vectors (its keys continue the circle, see _pair_weights), then halves.
+    d = _dot(q0, q1)
+    kk = k[..., None]
+    ak = jnp.where(kk > 0, q1, jnp.where(kk < 0, 2.0 * d[..., None] * q0 - q1, q0))
+    bk = jnp.where(kk > 0, 2.0 * d[..., None] * q1 - q0, jnp.where(kk < 0, q0, q1))
+    a, b, th, dh, _ = _long_halves(ak, bk, f)
+    alpha, beta = _slerp_coefficients(dh, th)
+    return _combine(a, b, alpha - beta, alpha + beta)
+
+
+def nlerp(q0: ArrayLike, q1: ArrayLike, t: ArrayLike, shortest: bool = True) -> Array:
+    """Normalized linear interpolation ``normalize((1 − t) q0 + t q1)``, ``(..., 4)``.
+
+    Follows the same geodesic as slerp ("torque-minimal path") at a speed that varies:
+    fastest at ``t = ½``, by ``1/cos²(φ/2)`` for the 4D angle φ. Commutative as a blend.
+    The seed's §2 and §7 ("Casey's lerp"), with the dot-sign neighborhood.
+    """
+    q0, q1, t = _prepare(q0, q1, t)
+    s, _ = _hemisphere(q0, q1, shortest)
+    return _combine(q0, q1, 1.0 - t, t * s)
+
+
+def nlerp_retime(q0: ArrayLike, q1: ArrayLike, t: ArrayLike, shortest: bool = True) -> Array:
+    """The exact speed correction ``t'`` with ``nlerp(q0, q1, t') == slerp(q0, q1, t)``.
+
+    ``t' = ½ + ½·tan((2t − 1)h)/tan(h)`` with ``h = φ/2`` (the derivation in the module
+    docstring), evaluated by the same trigonometry-free coefficients as :func:`slerp`;
+    shape: ``t`` broadcast with the batch shape. With ``shortest=False`` and keys nearly
+    opposite (``φ → π``) the ratio is 0/0-like and ill-conditioned, as is the long great
+    circle itself.
+    """
+    q0, q1, t = _prepare(q0, q1, t)
+    k, f = _unit_interval(t)
+    if shortest:
+        _, d = _hemisphere(q0, q1, shortest)
+        alpha, beta = _slerp_coefficients(d, f)
+        wa, wb = alpha - beta, alpha + beta
+    else:
+        # On the half arc, slerp ∝ (α − β) a + (α + β) b with M = (q0 + q1)·m_scale
+        # (|a_k + b_k| = |q0 + q1| on every arc k); expand M into the arc's keys.
+        d = _dot(q0, q1)
+        _, _, th, dh, m_scale = _long_halves(q0, q1, f)
+        alpha, beta = _slerp_coefficients(dh, th)
+        ha, hb = alpha - beta, alpha + beta
+        first = f <= 0.5
+        wa = jnp.where(first, ha + hb * m_scale, ha * m_scale)
+        wb = jnp.where(first, hb * m_scale, ha * m_scale + hb)
+    a0, a1 = _pair_weights(k, wa, wb, d)
+    den = a0 + a1
+    zero = den == 0
+    return jnp.where(zero, t, a1 / jnp.where(zero, 1.0, den))
+
+
+def _onlerp_t(t: Array, d: Array) -> Array:
+    a = _poly(_fits.ONLERP_A, d)
+    b = _poly(_fits.ONLERP_B, d)
+    s = t - 0.5
+    return t + t * s * (t - 1.0) * (a * s * s + b)
+
+
+def onlerp(q0: ArrayLike, q1: ArrayLike, t: ArrayLike, shortest: bool = True) -> Array:
+    """nlerp with an approximate speed correction of ``t``, ``(..., 4)``.
+
+    ``t' = t + t(t − ½)(t − 1)(A(d)(t − ½)² + B(d))`` with ``d = q0·q1`` after the
+    neighborhood flip: Kapoulkine's best form ("Approximating slerp", 2015), with ``A``
+    and ``B`` refit in :mod:`rotjax._fits`. With ``shortest=True`` the result is within
+    5.1e-4 rad (rotation angle) of slerp over the full range and 1.0e-4 rad for keys up
+    to 90° apart (measured in the tests; plain nlerp: 0.142 rad). With ``shortest=False``
+    and ``d < 0`` the correction is extrapolated beyond its fit and nlerp itself slows
+    down sharply near the antipode: the error grows with the 4D angle (measured: 5.1e-4
+    rad up to 90°, 2.2e-2 at 120°, 0.27 at 150°, 1.6 at 174°): use slerp there.
+    """
+    q0, q1, t = _prepare(q0, q1, t)
+    s, d = _hemisphere(q0, q1, shortest)
+    tc = _onlerp_t(t, d)
+    return _combine(q0, q1, 1.0 - tc, tc * s)
+
+
+def expmap_lerp(r0: ArrayLike, r1: ArrayLike, t: ArrayLike) -> Array:
+    """``exp((1 − t) r0 + t r1)`` for rotation vectors ``(..., 3)``, as quaternions
+    ``(..., 4)``: linear interpolation of exponential maps (Alexa 2002; the seed's §2–§5).
+
+    The rotation vectors are used as given (no neighborhood handling: see
+    :func:`log_lerp` and :func:`rotjax.expmap_neighbors`). Commutative as a blend; not
+    geodesic unless ``r0 ∥ r1``; its angular speed ``|J_r(r) ṙ|`` varies unless
+    ``r0 ∥ r1`` (seed-notes item 1).
+    """
+    r0 = check_last(r0, 3, "r0")
+    r1 = check_last(r1, 3, "r1")
+    t = as_float_array(t, "t")
+    broadcast_batch(("r0", r0.shape[:-1]), ("r1", r1.shape[:-1]), ("t", t.shape))
+    r0, r1, t = promote(r0, r1, t)
+    tt = t[..., None]
+    return _exp((1.0 - tt) * r0 + tt * r1)
+
+
+def log_lerp(q0: ArrayLike, q1: ArrayLike, t: ArrayLike, neighborhood: str = "shortest") -> Array:
+    """Quaternions → logs → neighborhood rule → lerp → exp, ``(..., 4)``.
+
+    ``neighborhood``: ``"shortest"`` (the seed's Appendix B operator,
+    :func:`rotjax.expmap_neighbors`), ``"none"`` (the logs as returned by
+    :func:`rotjax.log`, ``θ ∈ [0, π]``) or ``"alexa"`` (Alexa's per-component rule,
+    :func:`rotjax.reference.alexa_neighbors`, kept to show its failure).
+    """
+    if neighborhood not in NEIGHBORHOODS:
+        raise ValueError(
+            f"neighborhood: expected one of {', '.join(map(repr, NEIGHBORHOODS))}, "
+            f"got {neighborhood!r}"
+        )
+    q0, q1, t = _prepare(q0, q1, t)
+    r0, r1 = _log(q0), _log(q1)
+    if neighborhood == "shortest":
+        r0, r1 = expmap_neighbors(r0, r1)
+    elif neighborhood == "alexa":
+        r0, r1 = alexa_neighbors(r0, r1)
+    tt = t[..., None]
+    return _exp((1.0 - tt) * r0 + tt * r1)
