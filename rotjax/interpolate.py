@@ -34,6 +34,7 @@ path).
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 from rotjax import _fits
@@ -45,7 +46,9 @@ from rotjax._arrays import (
     check_last,
     promote,
     safe_sqrt,
+    split3,
     split4,
+    stack,
 )
 from rotjax.conversions import _exp, _log
 from rotjax.neighborhood import expmap_neighbors
@@ -99,14 +102,16 @@ def _slerp_coefficients(d: Array, t: Array) -> tuple[Array, Array]:
     atan_c = _fits.ATAN_F32 if f32 else _fits.ATAN_F64
     tan_c = _fits.TAN_F32 if f32 else _fits.TAN_F64
     sigma = 2.0 * t - 1.0
-    sh2 = 0.5 * (1.0 - d)  # sin² h
-    c = jnp.sqrt(0.5 * (1.0 + d))  # cos h
-    opc = 1.0 + c
-    u = sh2 / (opc * opc)  # T² = tan²(h/2) ≤ tan²(π/8)
-    a = _poly(atan_c, u)  # atan(T)/T
-    p = _poly(tan_c, sigma * sigma * u * a * a)  # tan(x)/x at x = σ atan(T)
-    kappa = sigma * a * p / opc  # τ = tan(σh/2) = κ sin h
-    return 1.0 - kappa * kappa * sh2, 2.0 * kappa * c
+    opc = 1.0 + jnp.sqrt(0.5 * (1.0 + d))  # 1 + cos h
+    # T² = tan²(h/2) = sin²h/(1 + cos h)² ≤ tan²(π/8). Each sqrt and divide has one
+    # user, so XLA:CPU fuses it rather than writing an (N,) array out (measured by
+    # benchmarks/interpolants.py: 5 kernels → 3).
+    u = (0.5 * (1.0 - d)) * (1.0 / (opc * opc))
+    ap = _poly(atan_c, u)  # atan(T)/T
+    ap = ap * _poly(tan_c, sigma * sigma * u * ap * ap)  # times tan(x)/x, x = σ atan(T)
+    # τ = tan(σh/2) = σ T·ap, so α = 1 − τ² = 1 − σ²u·ap², and β = 2κ cos h = σ(1 − u)·ap
+    # by cos h = (1 − u)/(1 + u) and 1/(1 + cos h) = (1 + u)/2.
+    return 1.0 - sigma * sigma * u * ap * ap, sigma * (1.0 - u) * ap
 
 
 def _unit_interval(t: Array) -> tuple[Array, Array]:
@@ -148,6 +153,19 @@ def _combine(q0: Array, q1: Array, a0: Array, a1: Array) -> Array:
     return _normalize(a0[..., None] * q0 + a1[..., None] * q1)
 
 
+def _combine_weights(q0: Array, q1: Array, a0: Array, a1: Array) -> Array:
+    """``normalize(a0 q0 + a1 q1)`` with the norm from the weights,
+    ``a0²|q0|² + a1²|q1|² + 2 a0 a1 (q0·q1)``: one fused pass over the output instead of
+    writing the unnormalized sum out first. For ``d = q0·q1`` near −1 with weights of
+    equal sign the norm cancels: use :func:`_combine` there."""
+    n0, n1, d = _dot(q0, q0), _dot(q1, q1), _dot(q0, q1)
+    n2 = a0 * a0 * n0 + a1 * a1 * n1 + 2.0 * a0 * a1 * d
+    pos = n2 > 0
+    inv = jnp.where(pos, jax.lax.rsqrt(jnp.where(pos, n2, 1.0)), 0.0)
+    w0 = jnp.where(pos, a0 * inv, 1.0)  # a zero combination gives q0, never NaN
+    return w0[..., None] * q0 + (a1 * inv)[..., None] * q1
+
+
 def slerp(q0: ArrayLike, q1: ArrayLike, t: ArrayLike, shortest: bool = True) -> Array:
     """Spherical linear interpolation (Shoemake 1985), ``(..., 4)``.
 
@@ -170,7 +188,7 @@ def slerp(q0: ArrayLike, q1: ArrayLike, t: ArrayLike, shortest: bool = True) -> 
         s, d = _hemisphere(q0, q1, shortest)
         alpha, beta = _slerp_coefficients(d, f)
         a0, a1 = _pair_weights(k, alpha - beta, alpha + beta, d)
-        return _combine(q0, q1, a0, a1 * s)
+        return _combine_weights(q0, q1, a0, a1 * s)
     # The arc k as vectors (its keys continue the circle, see _pair_weights), then halves.
     d = _dot(q0, q1)
     kk = k[..., None]
@@ -190,7 +208,9 @@ def nlerp(q0: ArrayLike, q1: ArrayLike, t: ArrayLike, shortest: bool = True) -> 
     """
     q0, q1, t = _prepare(q0, q1, t)
     s, _ = _hemisphere(q0, q1, shortest)
-    return _combine(q0, q1, 1.0 - t, t * s)
+    if not shortest:  # q0·q1 may be near −1: normalize the sum itself
+        return _combine(q0, q1, 1.0 - t, t)
+    return _combine_weights(q0, q1, 1.0 - t, t * s)
 
 
 def nlerp_retime(q0: ArrayLike, q1: ArrayLike, t: ArrayLike, shortest: bool = True) -> Array:
@@ -246,7 +266,9 @@ def onlerp(q0: ArrayLike, q1: ArrayLike, t: ArrayLike, shortest: bool = True) ->
     q0, q1, t = _prepare(q0, q1, t)
     s, d = _hemisphere(q0, q1, shortest)
     tc = _onlerp_t(t, d)
-    return _combine(q0, q1, 1.0 - tc, tc * s)
+    if not shortest:
+        return _combine(q0, q1, 1.0 - tc, tc)
+    return _combine_weights(q0, q1, 1.0 - tc, tc * s)
 
 
 def expmap_lerp(r0: ArrayLike, r1: ArrayLike, t: ArrayLike) -> Array:
@@ -263,8 +285,9 @@ def expmap_lerp(r0: ArrayLike, r1: ArrayLike, t: ArrayLike) -> Array:
     t = as_float_array(t, "t")
     broadcast_batch(("r0", r0.shape[:-1]), ("r1", r1.shape[:-1]), ("t", t.shape))
     r0, r1, t = promote(r0, r1, t)
-    tt = t[..., None]
-    return _exp((1.0 - tt) * r0 + tt * r1)
+    # Component-wise: the (..., 3) lerp stays inside the fused exp (one pass less).
+    u = 1.0 - t
+    return _exp(stack(*(u * a + t * b for a, b in zip(split3(r0), split3(r1), strict=True))))
 
 
 def log_lerp(q0: ArrayLike, q1: ArrayLike, t: ArrayLike, neighborhood: str = "shortest") -> Array:
