@@ -4,6 +4,8 @@ Quaternions are ``(..., 4)`` arrays, scalar first ``(w, x, y, z)``, Hamilton pro
 see ``README.md`` and the conventions in the docstrings of each module.
 """
 
+from rotjax import reference
+from rotjax.blend import blend_log, blend_nlerp, mean_chordal, mean_karcher
 from rotjax.conversions import (
     as_6d,
     as_axis_angle,
@@ -20,6 +22,8 @@ from rotjax.conversions import (
     from_xyzw,
     log,
 )
+from rotjax.interpolate import expmap_lerp, log_lerp, nlerp, nlerp_retime, onlerp, slerp
+from rotjax.neighborhood import align, expmap_neighbors, expmap_unwrap, unflip
 from rotjax.quaternion import (
     angle,
     canonicalize,
@@ -80,4 +84,23 @@ __all__ = [
     "right_jacobian",
     "left_jacobian_inverse",
     "right_jacobian_inverse",
+    # two-key interpolants
+    "slerp",
+    "nlerp",
+    "onlerp",
+    "nlerp_retime",
+    "expmap_lerp",
+    "log_lerp",
+    # neighborhoods
+    "align",
+    "unflip",
+    "expmap_neighbors",
+    "expmap_unwrap",
+    # blends
+    "blend_nlerp",
+    "blend_log",
+    "mean_chordal",
+    "mean_karcher",
+    # submodules
+    "reference",
 ]
