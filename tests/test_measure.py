@@ -116,7 +116,7 @@ def test_distance_to_arc_beyond_the_ends(x64):
     np.testing.assert_allclose(_distance_to_arc(-p, a, -b), 0.7, atol=1e-12)
     off = rj.exp(jnp.asarray([0.25, 0.3, 0.0]))
     d = float(_distance_to_arc(off, a, b))
-    brute = min(float(rj.distance(off, rj.slerp(a, b, s))) for s in np.linspace(0, 1, 2001))
+    brute = float(jnp.min(rj.distance(off, rj.slerp(a, b, jnp.linspace(0, 1, 2001)))))
     assert abs(d - brute) < 1e-6
 
 
