@@ -1,14 +1,17 @@
 """The ``rotjax`` command line (console script and ``python -m rotjax``).
 
-Until the property audit lands, the default job is ``rotjax demo``: a few conversions,
-checked against each other, printed.
+``rotjax`` or ``rotjax audit``: the property audit (:mod:`rotjax.audit`) as a markdown
+table; ``--json PATH`` writes all its data, ``--plot DIR`` draws PNGs (matplotlib, the
+``plot`` extra). ``rotjax demo``: a few conversions. ``rotjax --version``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 
 def _demo() -> int:
@@ -35,6 +38,41 @@ def _demo() -> int:
     return 0
 
 
+def _audit(args: argparse.Namespace) -> int:
+    from rotjax import audit as audit_mod
+
+    plot_dir = Path(args.plot) if args.plot else None
+    if plot_dir is not None:
+        try:
+            import matplotlib  # noqa: F401
+        except ImportError:
+            print(
+                "rotjax audit --plot needs matplotlib: pip install 'rotjax[plot]' "
+                "(or pip install matplotlib)",
+                file=sys.stderr,
+            )
+            return 2
+    progress = audit_mod._stderr_progress if sys.stderr.isatty() else _plain_progress
+    result = audit_mod.audit(progress=progress)
+    print(file=sys.stderr)
+    print(audit_mod.format_markdown(result))
+    if args.json:
+        path = Path(args.json)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(result.to_json(), indent=1))
+        print(f"wrote {path}", file=sys.stderr)
+    if plot_dir is not None:
+        from rotjax._plots import plot_audit
+
+        for path in plot_audit(result, plot_dir):
+            print(f"wrote {path}", file=sys.stderr)
+    return 0
+
+
+def _plain_progress(msg: str) -> None:
+    print(f"audit: {msg}", file=sys.stderr, flush=True)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     from rotjax import __version__
 
@@ -44,9 +82,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("--version", action="version", version=f"rotjax {__version__}")
     sub = parser.add_subparsers(dest="command")
-    sub.add_parser("demo", help="print a few conversions (the default)")
+    pa = sub.add_parser("audit", help="measure the seed's three properties (the default)")
+    pa.add_argument("--json", metavar="PATH", help="write all the audit data as JSON")
+    pa.add_argument("--plot", metavar="DIR", help="write PNG plots (needs matplotlib)")
+    sub.add_parser("demo", help="print a few conversions")
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
-    if args.command in (None, "demo"):
+    if args.command == "demo":
         return _demo()
-    parser.error(f"unknown command {args.command!r}")  # pragma: no cover
-    return 2
+    if args.command is None:
+        args = parser.parse_args(["audit"])
+    return _audit(args)

@@ -1,4 +1,5 @@
-"""The command line: ``rotjax --version`` and the demo, in-process and as ``python -m``."""
+"""The command line: ``--version``, the demo, the missing-matplotlib message, and
+``python -m rotjax`` (the audit itself: tests/test_audit.py)."""
 
 from __future__ import annotations
 
@@ -19,11 +20,25 @@ def test_version(capsys):
 
 
 def test_demo_prints_conversions(capsys):
-    assert main([]) == 0
+    assert main(["demo"]) == 0
     out = capsys.readouterr().out
     assert "rotate(q, x)" in out and "[0. 1. 0.]" in out
     assert "as_rotvec(q)" in out and "1.570796" in out
-    assert main(["demo"]) == 0
+
+
+def test_plot_without_matplotlib_says_so(monkeypatch, capsys, tmp_path):
+    import builtins
+
+    real_import = builtins.__import__
+
+    def fake_import(name, *args, **kwargs):
+        if name == "matplotlib" or name.startswith("matplotlib."):
+            raise ImportError("no matplotlib")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", fake_import)
+    assert main(["audit", "--plot", str(tmp_path)]) == 2
+    assert "needs matplotlib" in capsys.readouterr().err
 
 
 def test_python_dash_m():

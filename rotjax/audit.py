@@ -1,0 +1,299 @@
+"""The property audit: the seed's three properties, measured for every interpolant.
+
+Bloom, Blow and Muratori (§2) rate interpolation schemes by three properties: a
+torque-minimal path, constant angular velocity, and commutativity. :func:`audit`
+measures them with :mod:`rotjax.measure` on a fixed, seeded suite of key pairs, in
+float64 (switched on for the duration of the call only, so the tolerances below mean
+something), and returns the table as data; ``rotjax audit`` prints it.
+
+- *Torque-minimal path*: a two-key path is torque-minimal when it follows the geodesic,
+  so this is :func:`rotjax.measure.geodesic_deviation`: verdict "yes" when the largest
+  rotation angle off the arc is below ``PATH_TOL`` and the length ratio is within
+  ``PATH_TOL`` of 1, on every pair.
+- *Constant angular velocity*: the angular speed sampled at ``SPEED_SAMPLES`` values of
+  ``t``; verdict "yes" when ``max/min − 1`` is below ``SPEED_TOL`` on every pair (the
+  coefficient of variation is reported too).
+- *Commutativity*: :func:`rotjax.measure.commutativity_error` of each method's blend form
+  over every order of 3, 4 and 5 seeded rotations with normalized weights; verdict
+  "yes" below ``COMMUTE_TOL`` rad. Blend forms: slerp, onlerp and retimed nlerp as a
+  chain of two-key steps with ``t_k = w_k / Σ_{j≤k} w_j``; nlerp as
+  :func:`rotjax.blend_nlerp`; expmap_lerp and log_lerp as :func:`rotjax.blend_log` about
+  the identity.
+
+Each verdict is computed from these tolerances, and compared with what the seed claims
+(its §2 table and §4, see ``seed-notes.md``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+from collections.abc import Callable
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from rotjax import measure
+from rotjax.blend import blend_log, blend_nlerp
+from rotjax.conversions import _exp, _log
+from rotjax.interpolate import expmap_lerp, log_lerp, nlerp, nlerp_retime, onlerp, slerp
+from rotjax.quaternion import multiply
+
+__all__ = ["audit", "AuditResult", "METHODS", "PAIRS", "format_markdown"]
+
+PATH_TOL = 1e-6
+SPEED_TOL = 1e-6
+COMMUTE_TOL = 1e-9
+SPEED_SAMPLES = 65
+PATH_INTERVALS = 256
+SEED = 20020721  # SIGGRAPH 2002
+
+
+def _retimed(q0, q1, t):
+    return nlerp(q0, q1, nlerp_retime(q0, q1, t))
+
+
+def _exp_lerp(q0, q1, t):
+    return expmap_lerp(_log(q0), _log(q1), t)
+
+
+def _chain(step: Callable) -> Callable:
+    def blend(qs, w):
+        acc, total = qs[..., 0, :], w[..., 0]
+        for k in range(1, qs.shape[-2]):
+            total = total + w[..., k]
+            acc = step(acc, qs[..., k, :], w[..., k] / total)
+        return acc
+
+    return blend
+
+
+@dataclasses.dataclass(frozen=True)
+class Method:
+    name: str
+    curve: Callable  # (q0, q1, t) -> q
+    blend: Callable  # (qs, weights) -> q
+    blend_name: str
+    seed_claims: tuple[bool | None, bool | None, bool | None]  # path, speed, commutative
+
+
+_EXPMAP_CLAIMS = (False, True, True)  # seed §2 table and §4 ("the exponential map *is* ...")
+METHODS: tuple[Method, ...] = (
+    Method("slerp", slerp, _chain(slerp), "chain of slerps", (True, True, False)),
+    Method("nlerp", nlerp, blend_nlerp, "blend_nlerp", (True, False, True)),
+    Method("onlerp", onlerp, _chain(onlerp), "chain of onlerps", (None, None, None)),
+    Method("retimed nlerp", _retimed, _chain(_retimed), "chain of retimed nlerps",
+           (None, None, None)),
+    Method("expmap_lerp", _exp_lerp, blend_log, "blend_log", _EXPMAP_CLAIMS),
+    Method("log_lerp shortest", lambda a, b, t: log_lerp(a, b, t, "shortest"), blend_log,
+           "blend_log", _EXPMAP_CLAIMS),
+    Method("log_lerp none", lambda a, b, t: log_lerp(a, b, t, "none"), blend_log,
+           "blend_log", _EXPMAP_CLAIMS),
+    Method("log_lerp alexa", lambda a, b, t: log_lerp(a, b, t, "alexa"), blend_log,
+           "blend_log", _EXPMAP_CLAIMS),
+)
+
+
+def _pair_suite() -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """The seeded key pairs ``(label, q0, q1)`` (float64 numpy)."""
+    rng = np.random.default_rng(SEED)
+
+    def rot(axis, deg):
+        axis = np.asarray(axis, float)
+        axis = axis / np.linalg.norm(axis)
+        h = np.deg2rad(deg) / 2
+        return np.concatenate([[np.cos(h)], np.sin(h) * axis])
+
+    def rand_axis():
+        return rng.normal(size=3)
+
+    pairs = []
+    for deg in (5.0, 30.0, 60.0, 90.0, 120.0, 150.0, 170.0):
+        q0 = rot(rand_axis(), rng.uniform(20, 160))
+        step = rot(rand_axis(), deg)
+        q1 = np.asarray(multiply(jnp.asarray(q0), jnp.asarray(step)))
+        pairs.append((f"{deg:g} deg apart", q0, q1))
+    ax = rand_axis()
+    pairs.append(("common axis, 40 to 160 deg", rot(ax, 40.0), rot(ax, 160.0)))
+    pairs.append(("one key the identity, 140 deg", np.array([1.0, 0, 0, 0]), rot(ax, 140.0)))
+    q0 = rot(rand_axis(), 70.0)
+    tiny = rot(rand_axis(), 0.06)  # q0·q1 ≈ −1: the same rotation (nearly), opposite sign
+    pairs.append(("q0·q1 ≈ −1 (0.06 deg, opposite signs)", q0,
+                  -np.asarray(multiply(jnp.asarray(q0), jnp.asarray(tiny)))))
+    near_pi = rot(rand_axis(), 179.9)  # q0·q1 ≈ 0: rotations nearly a half turn apart
+    pairs.append(("179.9 deg apart (q0·q1 ≈ 0)", q0,
+                  np.asarray(multiply(jnp.asarray(q0), jnp.asarray(near_pi)))))
+    # Across θ = π: 172° about n and about −n are 16° apart, but their logs are 6 rad
+    # apart, so the exp-map neighborhood decides the path.
+    n = rand_axis()
+    pairs.append(("172 deg about n and about −n (16 deg apart)", rot(n, 172.0), rot(-n, 172.0)))
+    return pairs
+
+
+PAIRS = tuple(label for label, _, _ in _pair_suite())
+
+
+BLEND_SPREADS = (0.5, 2.0)  # rotation angles of the blend inputs from the identity
+
+
+def _blend_sets() -> list[tuple[np.ndarray, np.ndarray]]:
+    """For N = 3, 4, 5: ``qs (S, N, 4)`` and normalized weights ``(S, N)``, one set per
+    spread of :data:`BLEND_SPREADS`."""
+    rng = np.random.default_rng(SEED + 1)
+    sets = []
+    for n in (3, 4, 5):
+        rv = rng.normal(size=(len(BLEND_SPREADS), n, 3))
+        rv /= np.linalg.norm(rv, axis=-1, keepdims=True)
+        rv *= np.asarray(BLEND_SPREADS)[:, None, None]
+        w = rng.uniform(0.2, 1.0, (len(BLEND_SPREADS), n))
+        sets.append((np.asarray(_exp(jnp.asarray(rv))), w / w.sum(-1, keepdims=True)))
+    return sets
+
+
+@dataclasses.dataclass
+class AuditResult:
+    """The audit as data. ``rows``: one dict per method with its measurements (per pair
+    and summarized) and verdicts; ``pairs``: the pair labels; ``tolerances``."""
+
+    rows: list[dict[str, Any]]
+    pairs: list[str]
+    tolerances: dict[str, float]
+    seconds: float
+
+    def to_json(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def _measure_method(m: Method, q0: jax.Array, q1: jax.Array, ts: jax.Array):
+    def curve(t):
+        return m.curve(q0, q1, t)
+
+    dev = measure.geodesic_deviation(curve, 0.0, 1.0, n=PATH_INTERVALS)
+    sp = measure.speed_profile(curve, ts)  # (P, T)
+    return dev.max_angle, dev.length_ratio, sp
+
+
+def audit(progress: Callable[[str], None] | None = None) -> AuditResult:
+    """Measure the seed's three properties for every method of :data:`METHODS` on the
+    pair suite (:data:`PAIRS`) and the blend sets; returns an :class:`AuditResult`.
+
+    Runs in float64 (``jax.enable_x64`` inside this call only). ``progress``, if given,
+    is called with a short status string before each method.
+    """
+    start = time.perf_counter()
+    with jax.enable_x64(True):
+        suite = _pair_suite()
+        q0 = jnp.asarray(np.stack([p[1] for p in suite]))
+        q1 = jnp.asarray(np.stack([p[2] for p in suite]))
+        ts = jnp.linspace(0.0, 1.0, SPEED_SAMPLES)
+        sets = _blend_sets()
+        rows = []
+        for i, m in enumerate(METHODS):
+            if progress:
+                progress(f"[{i + 1}/{len(METHODS)}] {m.name}")
+            fn = jax.jit(lambda a, b, ts, m=m: _measure_method(m, a, b, ts))
+            max_angle, ratio, sp = (np.asarray(x) for x in fn(q0, q1, ts))
+            smin, smax = sp.min(axis=-1), sp.max(axis=-1)
+            spread = np.where(smin > 0, smax / np.where(smin > 0, smin, 1.0) - 1.0, np.inf)
+            cv = sp.std(axis=-1) / sp.mean(axis=-1)
+            comm = []
+            blend_err = jax.jit(lambda qs, w, m=m: measure.commutativity_error(m.blend, qs, w))
+            for qs, w in sets:
+                comm.extend(np.asarray(blend_err(jnp.asarray(qs), jnp.asarray(w))).tolist())
+            path_val = float(max(max_angle.max(), np.abs(ratio - 1.0).max()))
+            verdicts = (
+                bool(max_angle.max() < PATH_TOL and np.abs(ratio - 1.0).max() < PATH_TOL),
+                bool(spread.max() < SPEED_TOL),
+                bool(max(comm) < COMMUTE_TOL),
+            )
+            rows.append(
+                {
+                    "method": m.name,
+                    "blend_form": m.blend_name,
+                    "per_pair": {
+                        "geodesic_max_angle": max_angle.tolist(),
+                        "length_ratio": ratio.tolist(),
+                        "speed_max_over_min_minus_1": spread.tolist(),
+                        "speed_cv": cv.tolist(),
+                        "speed_profile": sp.tolist(),
+                    },
+                    "commutativity_per_set": comm,
+                    "geodesic_max_angle": float(max_angle.max()),
+                    "length_ratio_minus_1": float(np.abs(ratio - 1.0).max()),
+                    "path": path_val,
+                    "speed_max_over_min_minus_1": float(spread.max()),
+                    "speed_cv": float(cv.max()),
+                    "commutativity": float(max(comm)),
+                    "verdicts": {
+                        "torque_minimal_path": verdicts[0],
+                        "constant_angular_velocity": verdicts[1],
+                        "commutative": verdicts[2],
+                    },
+                    "seed_claims": {
+                        "torque_minimal_path": m.seed_claims[0],
+                        "constant_angular_velocity": m.seed_claims[1],
+                        "commutative": m.seed_claims[2],
+                    },
+                }
+            )
+    return AuditResult(
+        rows=rows,
+        pairs=list(PAIRS),
+        tolerances={
+            "path": PATH_TOL,
+            "speed": SPEED_TOL,
+            "commutativity": COMMUTE_TOL,
+            "speed_samples": SPEED_SAMPLES,
+            "path_intervals": PATH_INTERVALS,
+        },
+        seconds=time.perf_counter() - start,
+    )
+
+
+def _cell(value: str, verdict: bool, claim: bool | None) -> str:
+    word = "yes" if verdict else "no"
+    if claim is None:
+        return f"{value} **{word}**"
+    if claim == verdict:
+        return f"{value} **{word}** (seed: {'yes' if claim else 'no'})"
+    return f"{value} **{word}** ≠ seed ({'yes' if claim else 'no'})"
+
+
+def format_markdown(result: AuditResult) -> str:
+    """The table in markdown, with the tolerances in its header."""
+    tol = result.tolerances
+    lines = [
+        f"Property audit (float64; {len(result.pairs)} key pairs, "
+        f"{int(tol['speed_samples'])} speed samples, geodesic deviation on "
+        f"{int(tol['path_intervals'])} intervals; {result.seconds:.1f} s)",
+        "",
+        f"| method | torque-minimal path: max(angle off the geodesic, \\|length ratio − 1\\|)"
+        f" < {tol['path']:g} | constant angular velocity: speed max/min − 1 < {tol['speed']:g}"
+        f" (CV) | commutative: blend change over orders < {tol['commutativity']:g} rad |",
+        "| --- | --- | --- | --- |",
+    ]
+    for r in result.rows:
+        v, c = r["verdicts"], r["seed_claims"]
+        lines.append(
+            f"| {r['method']} | "
+            + _cell(f"{r['path']:.1e}", v["torque_minimal_path"], c["torque_minimal_path"])
+            + " | "
+            + _cell(
+                f"{r['speed_max_over_min_minus_1']:.1e} ({r['speed_cv']:.1e})",
+                v["constant_angular_velocity"],
+                c["constant_angular_velocity"],
+            )
+            + " | "
+            + _cell(f"{r['commutativity']:.1e}", v["commutative"], c["commutative"])
+            + f" ({r['blend_form']}) |"
+        )
+    lines += ["", "Pairs: " + "; ".join(result.pairs) + "."]
+    return "\n".join(lines)
+
+
+def _stderr_progress(msg: str) -> None:
+    print(f"\raudit: {msg:<40}", end="", file=sys.stderr, flush=True)
+
