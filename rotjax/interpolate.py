@@ -52,7 +52,7 @@ from rotjax._arrays import (
 )
 from rotjax.conversions import _exp, _log
 from rotjax.neighborhood import expmap_neighbors
-from rotjax.quaternion import _normalize
+from rotjax.quaternion import _dot, _normalize
 from rotjax.reference import alexa_neighbors
 
 __all__ = ["slerp", "nlerp", "onlerp", "nlerp_retime", "expmap_lerp", "log_lerp"]
@@ -75,12 +75,6 @@ def _prepare(q0: ArrayLike, q1: ArrayLike, t: ArrayLike):
     broadcast_batch(("q0", q0.shape[:-1]), ("q1", q1.shape[:-1]), ("t", t.shape))
     q0, q1, t = promote(q0, q1, t)
     return q0, q1, t
-
-
-def _dot(p: Array, q: Array) -> Array:
-    pw, px, py, pz = split4(p)
-    qw, qx, qy, qz = split4(q)
-    return pw * qw + px * qx + py * qy + pz * qz
 
 
 def _hemisphere(q0: Array, q1: Array, shortest: bool) -> tuple[Array, Array]:

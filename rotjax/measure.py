@@ -24,8 +24,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from rotjax._arrays import Array, ArrayLike, as_float_array, safe_atan2, split4
-from rotjax.quaternion import _angle, _conj, _mul, _normalize
+from rotjax._arrays import Array, ArrayLike, as_float_array, safe_atan2
+from rotjax.quaternion import _angle, _conj, _dot, _mul, _normalize
 
 __all__ = [
     "angular_velocity",
@@ -109,12 +109,6 @@ class GeodesicDeviation(NamedTuple):
     length_ratio: Array
 
 
-def _dot4(p: Array, q: Array) -> Array:
-    pw, px, py, pz = split4(p)
-    qw, qx, qy, qz = split4(q)
-    return pw * qw + px * qx + py * qy + pz * qz
-
-
 def _distance_to_arc(p: Array, qa: Array, qb: Array) -> Array:
     """Rotation angle from ``p`` to the nearest rotation of the geodesic arc ``qa → qb``.
 
@@ -124,15 +118,15 @@ def _distance_to_arc(p: Array, qa: Array, qb: Array) -> Array:
     ``−p`` (the same rotation) at ``clip(ψ ± π, 0, Φ)``. The smaller geodesic distance
     of the two is returned.
     """
-    d = _dot4(qa, qb)
+    d = _dot(qa, qb)
     qb = qb * jnp.where(d < 0, -1.0, 1.0)[..., None]
     d = jnp.abs(d)
     u = qb - d[..., None] * qa
-    un = jnp.sqrt(_dot4(u, u))
+    un = jnp.sqrt(_dot(u, u))
     degenerate = un < 1e-12
     e = u / jnp.where(degenerate, 1.0, un)[..., None]
     phi = safe_atan2(un, d)
-    x, y = _dot4(p, qa), _dot4(p, e)
+    x, y = _dot(p, qa), _dot(p, e)
     best = None
     for sign in (1.0, -1.0):
         psi = safe_atan2(sign * y, sign * x)

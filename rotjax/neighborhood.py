@@ -22,9 +22,9 @@ from rotjax._arrays import (
     promote,
     safe_sqrt,
     split3,
-    split4,
 )
 from rotjax.conversions import _exp, _log
+from rotjax.quaternion import _dot
 
 __all__ = ["align", "unflip", "expmap_neighbors", "expmap_unwrap"]
 
@@ -57,9 +57,7 @@ def _sequence_axis(axis: object, arr: Array, name: str, n: int) -> int:
 
 
 def _align(q: Array, ref: Array) -> Array:
-    qw, qx, qy, qz = split4(q)
-    rw, rx, ry, rz = split4(ref)
-    d = qw * rw + qx * rx + qy * ry + qz * rz
+    d = _dot(q, ref)
     return q * jnp.where(d < 0, -1.0, 1.0).astype(q.dtype)[..., None]
 
 
@@ -80,9 +78,7 @@ def _unflip(qs: Array) -> Array:
     if qs.shape[-2] < 2:
         return qs
     a, b = qs[..., 1:, :], qs[..., :-1, :]
-    aw, ax, ay, az = split4(a)
-    bw, bx, by, bz = split4(b)
-    d = aw * bw + ax * bx + ay * by + az * bz
+    d = _dot(a, b)
     step = jnp.where(d < 0, -1.0, 1.0).astype(qs.dtype)
     # S_i = s_1 ⋯ s_i, exact in floating point (products of ±1), S_0 = 1.
     ones = jnp.ones(step.shape[:-1] + (1,), qs.dtype)

@@ -64,9 +64,15 @@ def _conj(q: Array) -> Array:
     return stack(w, -x, -y, -z)
 
 
+def _dot(p: Array, q: Array) -> Array:
+    """Component-wise 4D dot product ``p · q`` (no reduction over the size-4 axis)."""
+    pw, px, py, pz = split4(p)
+    qw, qx, qy, qz = split4(q)
+    return pw * qw + px * qx + py * qy + pz * qz
+
+
 def _norm2(q: Array) -> Array:
-    w, x, y, z = split4(q)
-    return w * w + x * x + y * y + z * z
+    return _dot(q, q)
 
 
 def _normalize(q: Array) -> Array:
@@ -188,9 +194,7 @@ def random(key: Array, shape: tuple[int, ...] | int = (), dtype: Any = None) -> 
 def dot(p: ArrayLike, q: ArrayLike) -> Array:
     """4D dot product ``p · q``; shapes ``(..., 4)`` broadcast to ``(...)``."""
     p, q = _check_pair(p, q, "p", "q", 4, 4)
-    pw, px, py, pz = split4(p)
-    qw, qx, qy, qz = split4(q)
-    return pw * qw + px * qx + py * qy + pz * qz
+    return _dot(p, q)
 
 
 def angle(q: ArrayLike) -> Array:
