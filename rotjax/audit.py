@@ -133,7 +133,20 @@ def _pair_suite() -> list[tuple[str, np.ndarray, np.ndarray]]:
     return pairs
 
 
-PAIRS = tuple(label for label, _, _ in _pair_suite())
+PAIRS = (
+    "5 deg apart",
+    "30 deg apart",
+    "60 deg apart",
+    "90 deg apart",
+    "120 deg apart",
+    "150 deg apart",
+    "170 deg apart",
+    "common axis, 40 to 160 deg",
+    "one key the identity, 140 deg",
+    "q0·q1 ≈ −1 (0.06 deg, opposite signs)",
+    "179.9 deg apart (q0·q1 ≈ 0)",
+    "172 deg about n and about −n (16 deg apart)",
+)  # the labels of _pair_suite(), kept static so that importing this module computes nothing
 
 
 BLEND_SPREADS = (0.5, 2.0)  # rotation angles of the blend inputs from the identity
@@ -186,6 +199,7 @@ def audit(progress: Callable[[str], None] | None = None) -> AuditResult:
     start = time.perf_counter()
     with jax.enable_x64(True):
         suite = _pair_suite()
+        assert tuple(p[0] for p in suite) == PAIRS
         q0 = jnp.asarray(np.stack([p[1] for p in suite]))
         q1 = jnp.asarray(np.stack([p[2] for p in suite]))
         ts = jnp.linspace(0.0, 1.0, SPEED_SAMPLES)
