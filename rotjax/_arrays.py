@@ -124,9 +124,20 @@ def taylor_threshold(dtype: Any) -> float:
     return 1e-4 if jnp.finfo(dtype).bits == 64 else 2.5e-3
 
 
+def sqrt_floor(dtype: Any) -> float:
+    """``tiny^(2/3)`` of the dtype (1e-25 in float32, 1e-205 in float64): below it a
+    squared norm is treated as 0, so that ``x2^(−3/2)`` in second derivatives of
+    ``sqrt(x2)`` or ``v/|v|`` cannot overflow."""
+    return float(jnp.finfo(dtype).tiny) ** (2.0 / 3.0)
+
+
 def safe_sqrt(x2: Array) -> Array:
-    """``sqrt(x2)`` for ``x2 >= 0`` with a zero (sub)gradient at 0 instead of inf/NaN."""
-    pos = x2 > 0
+    """``sqrt(x2)`` for ``x2 >= 0`` with a zero (sub)gradient at 0 instead of inf/NaN.
+
+    ``x2`` below :func:`sqrt_floor` counts as 0 (an absolute error below ``tiny^(1/3)``,
+    2e-13 in float32), which keeps Hessians finite as well.
+    """
+    pos = x2 > sqrt_floor(x2.dtype)
     return jnp.where(pos, jnp.sqrt(jnp.where(pos, x2, 1.0)), 0.0)
 
 

@@ -11,7 +11,8 @@ of ``qs`` with the sequence and component axes removed (broadcast against ``weig
 Inputs are normalized first, so only the rotations matter (not the scale or sign of each
 quaternion). Weights are normalized to sum 1 where a blend needs it (:func:`blend_log`,
 :func:`mean_karcher`); the other two are invariant under a positive scale of the weights.
-A weight sum of 0 makes the normalized weights 0 (finite, never NaN).
+A weight sum of 0 makes the normalized weights 0 (finite, never NaN); :func:`mean_karcher`
+uses equal weights then.
 
 * :func:`blend_nlerp`: align to a reference hemisphere, weighted sum, normalize.
 * :func:`blend_log`: a weighted sum in the tangent space at ``base`` (Alexa's "linear
@@ -385,8 +386,10 @@ def mean_karcher(
 
     Never raises under ``jit``: where the solve does not converge within ``max_steps``, the
     last Newton iterate is returned (and ``converged`` is False); where an iterate is not
-    finite (a singular Jacobian, e.g. all weights 0), the chordal mean is returned, also
-    marked not converged. The sign is canonical (tie rule of :func:`rotjax.canonicalize`).
+    finite (a singular Jacobian), the chordal mean is returned, also
+    marked not converged. Weights that sum to 0 are replaced by equal weights (with a zero
+    derivative with respect to them). The sign is canonical (tie rule of
+    :func:`rotjax.canonicalize`).
 
     Shapes: ``qs (..., N, 4)`` with the sequence along ``axis`` (default ``-2``),
     ``weights`` broadcasting against ``qs.shape[:-1]`` (``None``: equal weights);
@@ -418,8 +421,12 @@ def _karcher_flat(
     layout so that the compiled solver is shared by every layout of the same ``(B, N)``."""
     qs = _normalize(qs)
     # The start; the root does not depend on it, so no derivative flows through it.
+    # Weights summing to 0 make the residual vanish identically (a singular Newton and
+    # adjoint system): solve with equal weights instead, with no gradient to the weights.
+    zero_sum = jnp.sum(w, axis=-1, keepdims=True) == 0
+    equal = jax.lax.stop_gradient(jnp.ones_like(w) / w.shape[-1])
+    w = jnp.where(zero_sum, equal, _unit_weights(w))
     m0 = jax.lax.stop_gradient(_chordal(qs, w))
-    w = _unit_weights(w)
 
     def one(q, wi, m0i):
         return _karcher_one(q, wi, m0i, rtol, atol, max_steps)

@@ -24,6 +24,7 @@ from rotjax._arrays import (
     safe_sqrt,
     split3,
     split4,
+    sqrt_floor,
     stack,
     stack_matrix,
     taylor_threshold,
@@ -198,14 +199,16 @@ def as_axis_angle(q: ArrayLike) -> tuple[Array, Array]:
 
     ``q`` is normalized and put in the ``w ≥ 0`` hemisphere (the tie rule of
     :func:`rotjax.canonicalize` at π). At the identity the axis is undefined: it is
-    ``(1, 0, 0)`` there, with zero derivative.
+    ``(1, 0, 0)`` there, with zero derivative, and so for rotation angles below
+    ``2·tiny^(1/3)`` (7e-13 rad in float32, 1e-102 in float64), where the second
+    derivatives of the axis would overflow.
     """
     q = check_last(q, 4, "q")
     q = _normalize(q)
     q = q * _hemisphere_sign(q)[..., None]
     w, x, y, z = split4(q)
     s2 = x * x + y * y + z * z
-    zero = s2 == 0
+    zero = s2 <= sqrt_floor(q.dtype)  # also keeps the Hessian of v/|v| finite
     inv = jnp.where(zero, 0.0, 1.0 / jnp.sqrt(jnp.where(zero, 1.0, s2)))
     axis = stack(jnp.where(zero, 1.0, x * inv), y * inv, z * inv)
     ang = 2.0 * safe_atan2(safe_sqrt(s2), w)

@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from rotjax._arrays import Array, ArrayLike, as_float_array, safe_atan2
+from rotjax._arrays import Array, ArrayLike, as_float_array, safe_atan2, safe_sqrt
 from rotjax.quaternion import _angle, _conj, _dot, _mul, _normalize
 
 __all__ = [
@@ -78,7 +78,7 @@ def angular_acceleration(curve: Curve, t: ArrayLike, frame: str = "body") -> Arr
 
 def _norm3(v: Array) -> Array:
     x, y, z = v[..., 0], v[..., 1], v[..., 2]
-    return jnp.sqrt(x * x + y * y + z * z)
+    return safe_sqrt(x * x + y * y + z * z)  # finite gradients for a curve at rest
 
 
 def speed_profile(curve: Curve, ts: ArrayLike) -> Array:
@@ -90,11 +90,16 @@ def speed_profile(curve: Curve, ts: ArrayLike) -> Array:
     return jnp.moveaxis(_norm3(w), 0, -1)
 
 
-def _simpson_weights(n: int, t0: Array, t1: Array) -> tuple[Array, Array]:
-    """Nodes and weights of composite Simpson's rule with ``n`` (even) intervals."""
+def _simpson_weights(
+    n: int, t0: Array, t1: Array, curve: Curve | None = None
+) -> tuple[Array, Array]:
+    """Nodes and weights of composite Simpson's rule with ``n`` (even) intervals, in the
+    dtype of ``curve``'s output when given (so a float32 curve stays float32 under x64)."""
     if n < 2 or n % 2:
         raise ValueError(f"n: expected an even number of intervals >= 2, got {n}")
     ts = jnp.linspace(t0, t1, n + 1)
+    if curve is not None:
+        ts = ts.astype(jax.eval_shape(curve, t0).dtype)
     w = np.ones(n + 1)
     w[1:-1:2] = 4.0
     w[2:-1:2] = 2.0
@@ -122,7 +127,7 @@ def _distance_to_arc(p: Array, qa: Array, qb: Array) -> Array:
     qb = qb * jnp.where(d < 0, -1.0, 1.0)[..., None]
     d = jnp.abs(d)
     u = qb - d[..., None] * qa
-    un = jnp.sqrt(_dot(u, u))
+    un = safe_sqrt(_dot(u, u))
     degenerate = un < 1e-12
     e = u / jnp.where(degenerate, 1.0, un)[..., None]
     phi = safe_atan2(un, d)
@@ -153,7 +158,7 @@ def geodesic_deviation(
     """
     t0 = _scalar_t(t0)
     t1 = _scalar_t(t1)
-    ts, w = _simpson_weights(n, t0, t1)
+    ts, w = _simpson_weights(n, t0, t1, curve)
     ps = jax.vmap(curve)(ts)  # (T, ..., 4)
     qa, qb = ps[0], ps[-1]
     dev = jax.vmap(lambda p: _distance_to_arc(p, qa, qb))(ps)
@@ -175,7 +180,7 @@ def torque_energy(curve: Curve, t0: ArrayLike = 0.0, t1: ArrayLike = 1.0, n: int
     piecewise curves such as splines, put knots on the nodes or raise ``n``)."""
     t0 = _scalar_t(t0)
     t1 = _scalar_t(t1)
-    ts, w = _simpson_weights(n, t0, t1)
+    ts, w = _simpson_weights(n, t0, t1, curve)
     acc = jax.vmap(lambda s: angular_acceleration(curve, s))(ts)
     sq = acc[..., 0] ** 2 + acc[..., 1] ** 2 + acc[..., 2] ** 2
     return jnp.tensordot(w, sq, axes=(0, 0))
@@ -194,8 +199,8 @@ def commutativity_error(
     sequence axis (−2 of ``qs``, −1 of ``weights``), applied to both together; all
     ``N!`` of them when ``N! <= max_orders`` (so up to N = 5 by default), otherwise
     ``max_orders`` seeded random ones (and the reversal). Weights are normalized to sum
-    1 first. ``blend`` must accept batched inputs (it is vmapped over the orders). 0 for
-    an order-free blend.
+    1 first (weights summing to 0 are passed as zeros). ``blend`` must accept batched
+    inputs (it is vmapped over the orders). 0 for an order-free blend.
     """
     qs = as_float_array(qs, "qs")
     weights = as_float_array(weights, "weights")
@@ -204,7 +209,8 @@ def commutativity_error(
     n = qs.shape[-2]
     if weights.shape[-1:] != (n,):
         raise ValueError(f"weights: expected shape (..., {n}) to match qs, got {weights.shape}")
-    weights = weights / jnp.sum(weights, axis=-1, keepdims=True)
+    total = jnp.sum(weights, axis=-1, keepdims=True)
+    weights = jnp.where(total == 0, 0.0, weights / jnp.where(total == 0, 1.0, total))
     if math.factorial(n) <= max_orders:
         perms = np.array(list(itertools.permutations(range(n))))
     else:

@@ -70,8 +70,11 @@ def special_quats() -> np.ndarray:
     q = [
         [1.0, 0.0, 0.0, 0.0],
         [-1.0, 0.0, 0.0, 0.0],
+        quat_from_axis_angle(_AX, 1e-20),
+        quat_from_axis_angle(_AX, 1e-13),
         quat_from_axis_angle(_AX, 1e-6),
         quat_from_axis_angle(_AX, 1e-3),
+        [1.95e-3, -6.6e-22, -3.3e-22, 1.6e-22],  # non-unit, a hair from the identity
         quat_from_axis_angle(_AX, np.pi - 1e-3),
         quat_from_axis_angle(_AX, np.pi - 1e-6),
         quat_from_axis_angle(_AX, np.pi),
@@ -95,6 +98,7 @@ def special_inputs(kind: str) -> np.ndarray:
         return np.array(
             [
                 np.zeros(3),
+                1e-20 * _AX,
                 1e-7 * _AX,
                 1e-3 * _AX,
                 0.05 * _AX,

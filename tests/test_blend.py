@@ -389,8 +389,10 @@ def test_zero_weights_are_finite(name):
         np.testing.assert_allclose(out, [1.0, 0.0, 0.0, 0.0])
     if name == "log":
         np.testing.assert_allclose(blend_log(q, np.zeros(4), base=base), base, atol=1e-6)
-    if name == "karcher":
-        assert not bool(mean_karcher(q, np.zeros(4), return_converged=True)[1])
+    if name == "karcher":  # documented: equal weights stand in for weights summing to 0
+        m, ok = mean_karcher(q, np.zeros(4), return_converged=True)
+        assert bool(ok)
+        assert quat_err(m, mean_karcher(q)) < 1e-6
 
 
 # --------------------------------------------------------------------------- errors
@@ -428,3 +430,17 @@ def test_bad_reference_and_base():
         blend_log(q, w, base=np.ones((3, 4)))
     with pytest.raises(TypeError, match="axis"):
         mean_chordal(q, w, axis=1.0)
+
+
+def test_karcher_gradient_with_weights_summing_to_zero(debug_nans):
+    """Weights summing to 0: equal weights are used, and the gradient is finite (zero
+    with respect to the weights) instead of a singular implicit solve."""
+    from rotjax import random
+
+    q = random(jax.random.key(0), (4,))
+    c = jnp.asarray([0.3, -0.2, 0.5, 0.1])
+    for w in (jnp.zeros(4), jnp.asarray([1.0, -1.0, 1.0, -1.0])):
+        gq, gw = jax.grad(lambda q, w: jnp.sum(mean_karcher(q, w) * c), (0, 1))(q, w)
+        assert np.all(np.isfinite(np.asarray(gq)))
+        np.testing.assert_array_equal(gw, 0.0)
+        np.testing.assert_allclose(mean_karcher(q, w), mean_karcher(q), atol=1e-6)

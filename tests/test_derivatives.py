@@ -96,5 +96,7 @@ def test_derivatives_match_finite_differences(name, x64):
 def test_cones_have_zero_subgradient(x64):
     """angle and distance at 0 and at π: the documented value is the zero subgradient."""
     _, angle = FUNCTIONS["angle"]
+    _, dist = FUNCTIONS["distance_identity"]
     for q in ([1.0, 0, 0, 0], [0.0, 0.6, 0.8, 0.0]):
         np.testing.assert_array_equal(jax.grad(angle)(jnp.asarray(q)), 0.0)
+        np.testing.assert_array_equal(jax.grad(dist)(jnp.asarray(q)), 0.0)

@@ -4,6 +4,8 @@ non-finite value or gradient (a VJP with a random cotangent) anywhere."""
 
 from __future__ import annotations
 
+import zlib
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -69,7 +71,7 @@ _INPUTS: dict[str, jax.Array] = {}
 
 def _inputs(kind: str) -> jax.Array:
     if kind not in _INPUTS:
-        rng = np.random.default_rng(abs(hash(kind)) % 2**32)
+        rng = np.random.default_rng(zlib.crc32(kind.encode()))  # the same in every process
         _INPUTS[kind] = jnp.asarray(_fuzz_inputs(kind, rng), jnp.float32)
     return _INPUTS[kind]
 

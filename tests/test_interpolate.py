@@ -211,7 +211,7 @@ def test_slerp_gradient_matches_finite_differences(x64):
 @pytest.mark.parametrize("shortest", [True, False])
 def test_retime_makes_nlerp_slerp(dtype, shortest):
     q0, q1, t = _pairs(5000, np.pi / 2 if shortest else np.pi - 0.05, seed=7)
-    t = np.concatenate([t, np.linspace(-1, 2, 31)[None].repeat(1, 0).ravel()])[: len(t)]
+    t[-31:] = np.linspace(-1, 2, 31)  # extrapolation too
     a = [jnp.asarray(x, dtype) for x in (q0, q1, t)]
     tr = _retime(*a, shortest)
     got = _nlerp(a[0], a[1], tr, shortest)

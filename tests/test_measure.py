@@ -165,3 +165,24 @@ def test_bad_input():
         m.speed_profile(_slerp_curve, jnp.zeros((2, 2)))
     with pytest.raises(ValueError, match="^weights: expected shape"):
         m.commutativity_error(rj.blend_nlerp, jnp.zeros((3, 4)), jnp.ones(4))
+
+
+def test_gradients_of_a_curve_at_rest(x64, debug_nans):
+    """A curve that does not move (speed 0, a degenerate arc) still has finite gradients
+    with respect to its keys."""
+    q = jnp.asarray(Q0)
+    sp = jax.grad(lambda a: m.speed_profile(lambda t: rj.slerp(a, q, t), jnp.asarray([0.5])).sum())
+    assert np.all(np.isfinite(np.asarray(sp(q))))
+    dev = jax.grad(lambda a: m.geodesic_deviation(lambda t: rj.slerp(a, q, t), n=8).max_angle)
+    assert np.all(np.isfinite(np.asarray(dev(q))))
+
+
+def test_float32_curve_stays_float32(x64):
+    q0, q1 = jnp.asarray(Q0, jnp.float32), jnp.asarray(Q1, jnp.float32)
+
+    def curve(t):
+        return rj.slerp(q0, q1, t)
+
+    assert m.geodesic_deviation(curve, n=8).max_angle.dtype == jnp.float32
+    assert m.torque_energy(curve, n=8).dtype == jnp.float32
+    assert m.speed_profile(curve, jnp.linspace(0, 1, 3, dtype=jnp.float32)).dtype == jnp.float32
