@@ -29,7 +29,7 @@ from rotjax._arrays import (
     stack_matrix,
     taylor_threshold,
 )
-from rotjax.quaternion import _hemisphere_sign, _mul, _normalize
+from rotjax.quaternion import _hemisphere_sign, _mul, _normalize, _tame
 
 __all__ = [
     "as_matrix",
@@ -58,7 +58,7 @@ def _matrix_entries(q: Array):
     ``R = I + s (w K + K²)`` with ``K = hat(vec q)`` and ``s = 2/|q|²``, the expansion of
     ``v ↦ q ⊗ (0, v) ⊗ q⁻¹``; ``q = 0`` gives the identity (``s = 0``).
     """
-    w, x, y, z = split4(q)
+    w, x, y, z = split4(_tame(q))
     n2 = w * w + x * x + y * y + z * z
     zero = n2 == 0
     s = jnp.where(zero, 0.0, 2.0 / jnp.where(zero, 1.0, n2))
@@ -165,7 +165,21 @@ def _exp(r: Array) -> Array:
     k_series = 0.5 + t2 * (-1.0 / 48.0 + t2 * (1.0 / 3840.0 + t2 * (-1.0 / 645120.0)))
     c = jnp.where(small, c_series, c_exact)
     k = jnp.where(small, k_series, k_exact)
-    return jnp.concatenate([c[..., None], k[..., None] * r], axis=-1)
+    out = jnp.concatenate([c[..., None], k[..., None] * r], axis=-1)
+    # |r|² overflows beyond |r| ≈ 1e19 in float32, where θ mod 2π is lost to rounding
+    # anyway: there, θ from the rescaled vector, reduced mod 4π, so that the value is
+    # still a finite unit quaternion about r's axis (its derivatives are not guaranteed).
+    huge = ~(t2 < float(jnp.finfo(r.dtype).max))
+    m = jnp.maximum(jnp.maximum(jnp.abs(x), jnp.abs(y)), jnp.abs(z))
+    h = jax.lax.stop_gradient(jax.lax.rsqrt(jnp.where(huge, m, 1.0)))[..., None]
+    rs = (r * h) * h  # r / m, in two factors (1/m is subnormal for m > 8.5e37)
+    n2 = jnp.where(huge, rs[..., 0] ** 2 + rs[..., 1] ** 2 + rs[..., 2] ** 2, 1.0)
+    theta = jnp.minimum(m * jnp.sqrt(n2), float(jnp.finfo(r.dtype).max))
+    half_h = 0.5 * jnp.fmod(theta, 4.0 * jnp.pi)
+    big = jnp.concatenate(
+        [jnp.cos(half_h)[..., None], (jnp.sin(half_h) * jax.lax.rsqrt(n2))[..., None] * rs], -1
+    )
+    return jnp.where(huge[..., None], big, out)
 
 
 def as_rotvec(q: ArrayLike) -> Array:

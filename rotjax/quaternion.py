@@ -75,7 +75,23 @@ def _norm2(q: Array) -> Array:
     return _dot(q, q)
 
 
+def _tame(q: Array) -> Array:
+    """``q``, or where ``|q|²`` would overflow or lose precision to underflow (float32:
+    ``|q|`` beyond about 1e19 or below 1e-15), ``q`` rescaled by ``1/max|q_i|``: for
+    scale-invariant functions. Ordinary inputs pass through bit for bit; the scale is a
+    constant to autodiff, which is exact for a scale-invariant function."""
+    n2 = _norm2(q)
+    fi = jnp.finfo(q.dtype)
+    extreme = ~((n2 > float(fi.tiny) ** 0.5) & (n2 < float(fi.max) / 16))
+    w, x, y, z = split4(q)
+    m = jnp.maximum(jnp.maximum(jnp.abs(w), jnp.abs(x)), jnp.maximum(jnp.abs(y), jnp.abs(z)))
+    # two factors m^(−1/2): 1/m itself is subnormal (flushed to 0) for m > 8.5e37 in float32
+    h = jax.lax.stop_gradient(jax.lax.rsqrt(jnp.where(extreme & (m > 0), m, 1.0)))[..., None]
+    return jnp.where(extreme[..., None], (q * h) * h, q)
+
+
 def _normalize(q: Array) -> Array:
+    q = _tame(q)
     n2 = _norm2(q)
     zero = n2 == 0
     inv = jax.lax.rsqrt(jnp.where(zero, 1.0, n2).astype(q.dtype))
@@ -113,7 +129,7 @@ def _rotate(q: Array, v: Array) -> Array:
 
 
 def _angle(q: Array) -> Array:
-    w, x, y, z = split4(q)
+    w, x, y, z = split4(_tame(q))
     s = safe_sqrt(x * x + y * y + z * z)
     # |w| as sign(w)·w: the zero subgradient at w = 0 (θ = π), where jnp.abs gives 1.
     return 2.0 * safe_atan2(s, jnp.sign(w) * w)

@@ -87,3 +87,22 @@ def test_degenerate_values_give_finite_results():
     assert np.all(np.isfinite(rj.as_euler(zero, "xyz")))
     assert np.all(np.isfinite(rj.from_matrix(jnp.zeros((3, 3)))))
     np.testing.assert_array_equal(rj.normalize(zero), [1.0, 0, 0, 0])
+
+
+def test_extreme_magnitudes_stay_finite_and_correct():
+    """Quaternions whose squared norm would overflow or underflow in float32, and
+    rotation vectors whose squared length would overflow."""
+    q = rj.normalize(jnp.asarray([0.3, -0.5, 0.7, 0.4]))
+    for s in (1e-18, 1e20, 1e38):
+        qs = q * s
+        np.testing.assert_allclose(rj.normalize(qs), q, atol=4e-7)
+        np.testing.assert_allclose(rj.angle(qs), rj.angle(q), atol=4e-7)
+        np.testing.assert_allclose(rj.as_matrix(qs), rj.as_matrix(q), atol=4e-7)
+        np.testing.assert_allclose(rj.as_rotvec(qs), rj.as_rotvec(q), atol=1e-6)
+    for r in ([2e19, 0.0, 0.0], [3e38, 3e38, 3e38], [-1e30, 2e30, 0.0]):
+        out = rj.from_rotvec(jnp.asarray(r))
+        assert np.all(np.isfinite(np.asarray(out)))
+        np.testing.assert_allclose(np.linalg.norm(np.asarray(out)), 1.0, atol=1e-6)
+        axis = np.asarray(r) / np.linalg.norm(np.asarray(r, float))
+        v = np.asarray(out)[1:]
+        np.testing.assert_allclose(np.abs(v @ axis), np.linalg.norm(v), atol=1e-6)
