@@ -75,6 +75,16 @@ def broadcast_batch(*named: tuple[str, tuple[int, ...]]) -> tuple[int, ...]:
         ) from None
 
 
+def broadcast_pair(a: ArrayLike, b: ArrayLike, n: int, na: str, nb: str) -> tuple[Array, Array]:
+    """Check two ``(..., n)`` arguments, cast them to a common dtype and broadcast them to
+    one shape (ValueError naming the arguments otherwise)."""
+    a = check_last(a, n, na)
+    b = check_last(b, n, nb)
+    batch = broadcast_batch((na, a.shape[:-1]), (nb, b.shape[:-1]))
+    a, b = promote(a, b)
+    return jnp.broadcast_to(a, batch + (n,)), jnp.broadcast_to(b, batch + (n,))
+
+
 def promote(*arrays: Array) -> tuple[Array, ...]:
     """Cast to the common floating dtype."""
     dtype = jnp.result_type(*arrays)

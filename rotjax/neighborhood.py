@@ -18,8 +18,8 @@ from rotjax._arrays import (
     Array,
     ArrayLike,
     broadcast_batch,
+    broadcast_pair,
     check_last,
-    promote,
     safe_sqrt,
     split3,
 )
@@ -178,12 +178,7 @@ def expmap_neighbors(r0: ArrayLike, r1: ArrayLike) -> tuple[Array, Array]:
     keys, ``θ = π``, ``r1 = ±r0``): the choice is piecewise constant and ``1/θ`` uses a
     double where.
     """
-    r0 = check_last(r0, 3, "r0")
-    r1 = check_last(r1, 3, "r1")
-    batch = broadcast_batch(("r0", r0.shape[:-1]), ("r1", r1.shape[:-1]))
-    r0, r1 = promote(r0, r1)
-    r0 = jnp.broadcast_to(r0, batch + (3,))
-    r1 = jnp.broadcast_to(r1, batch + (3,))
+    r0, r1 = broadcast_pair(r0, r1, 3, "r0", "r1")
     return _expmap_neighbors(r0, r1)
 
 

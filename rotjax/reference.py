@@ -10,7 +10,7 @@ import math
 
 import jax.numpy as jnp
 
-from rotjax._arrays import Array, ArrayLike, broadcast_batch, check_last, promote
+from rotjax._arrays import Array, ArrayLike, broadcast_pair
 
 __all__ = ["alexa_neighbors"]
 
@@ -35,12 +35,7 @@ def alexa_neighbors(r0: ArrayLike, r1: ArrayLike) -> tuple[Array, Array]:
     when ``y = z = 0``): ``exp(r1_adjusted)`` is then not ``exp(r1)``, often by a large
     angle. :func:`rotjax.neighborhood.expmap_neighbors` is the correct operator.
     """
-    r0 = check_last(r0, 3, "r0")
-    r1 = check_last(r1, 3, "r1")
-    batch = broadcast_batch(("r0", r0.shape[:-1]), ("r1", r1.shape[:-1]))
-    r0, r1 = promote(r0, r1)
-    r0 = jnp.broadcast_to(r0, batch + (3,))
-    r1 = jnp.broadcast_to(r1, batch + (3,))
+    r0, r1 = broadcast_pair(r0, r1, 3, "r0", "r1")
     d = r1 - r0  # element-wise: the rule is per component
     two_pi = 2.0 * math.pi
     shift = jnp.where(d > math.pi, -two_pi, jnp.where(d < -math.pi, two_pi, 0.0))
