@@ -1,0 +1,166 @@
+"""Block-banded linear algebra: materialize a block-banded operator with a few
+Jacobian-vector products, factor it by block LU, and a lineax solver built on both.
+
+A matrix of ``n × n`` blocks of size ``b × b`` is block-banded with half-bandwidth ``w``
+when block ``(i, j)`` vanishes for ``|i − j| > w`` (a block-tridiagonal matrix has
+``w = 1``). It is stored as ``band (n, 2w + 1, b, b)`` with ``band[i, d] = A[i, i + d − w]``
+(zero outside the matrix).
+
+*Materialization by colouring* (Curtis, Powell and Reid, "On the estimation of sparse
+Jacobian matrices", 1974): block columns ``i ≡ c (mod 2w + 1)`` never share a block row,
+so the ``(2w + 1) b`` products ``A e`` with ``e`` the sum of unit vectors of component
+``j`` over the blocks of one colour ``c`` give every non-zero block:
+``A[r, i][:, j] = (A e_{c, j})[r]`` for the unique ``i ≡ c`` within ``w`` of ``r``.
+For a Jacobian that is ``(2w + 1) b`` forward-mode passes however large ``n`` is.
+
+*Block LU without pivoting* (Golub and Van Loan, *Matrix Computations*, §4.5, band
+Gaussian elimination, applied to blocks): ``L`` keeps the lower and ``U`` the upper
+bandwidth ``w``; one ``lax.scan`` over block rows factors and forward-substitutes, a
+reverse scan back-substitutes; ``O(n w² b³)`` work. No pivoting across blocks: meant for
+block-diagonally dominant or symmetric positive definite matrices (spline systems,
+damped normal equations); each diagonal block is inverted exactly.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import lineax as lx
+
+from rotjax._arrays import Array
+
+__all__ = ["materialize", "band_transpose", "factor", "solve", "BlockBanded"]
+
+
+def materialize(mv, n: int, b: int, w: int, dtype) -> Array:
+    """``band (n, 2w + 1, b, b)`` of the linear map ``mv: (n, b) -> (n, b)``, known to be
+    block-banded with half-bandwidth ``w``, from ``(2w + 1) b`` products (module
+    docstring)."""
+    p = 2 * w + 1
+    blocks = jnp.arange(n)
+    colour = blocks % p
+    # probes[c, j] = Σ_{i ≡ c} e_{i, j}
+    probes = (colour[None, None, :, None] == jnp.arange(p)[:, None, None, None]) & (
+        jnp.arange(b)[None, :, None, None] == jnp.arange(b)[None, None, None, :]
+    )
+    probes = probes.astype(dtype)  # (p, b, n, b)
+    ys = jax.vmap(jax.vmap(mv))(probes)  # (p, j, n rows, b out)
+    d = jnp.arange(p)
+    cols = blocks[:, None] + d[None, :] - w  # (n, p): column block of band[r, d]
+    c = cols % p
+    blk = ys[c, :, blocks[:, None], :]  # (n, p, j, b out)
+    blk = jnp.swapaxes(blk, -1, -2)  # (n, p, out, j)
+    inside = (cols >= 0) & (cols < n)
+    return jnp.where(inside[:, :, None, None], blk, 0.0)
+
+
+def band_transpose(band: Array) -> Array:
+    """The band of ``Aᵀ``: ``Aᵀ[i, i + d − w] = A[i + d − w, i]ᵀ = band[i + d − w, 2w − d]ᵀ``."""
+    n, p = band.shape[:2]
+    w = (p - 1) // 2
+    rows = jnp.arange(n)[:, None] + jnp.arange(p)[None, :] - w
+    inside = (rows >= 0) & (rows < n)
+    t = band[jnp.clip(rows, 0, n - 1), (p - 1) - jnp.arange(p)[None, :]]
+    return jnp.where(inside[:, :, None, None], jnp.swapaxes(t, -1, -2), 0.0)
+
+
+def factor(band: Array) -> tuple[Array, Array, Array]:
+    """Block LU of a band: ``(L (n, w, b, b), U (n, w + 1, b, b), Uinv (n, b, b))`` with
+    ``L[i, k] = L_{i, i − w + k}`` (unit lower, diagonal implicit), ``U[i, k] = U_{i, i + k}``
+    and ``Uinv[i] = U_{i, i}⁻¹``."""
+    n, p, b, _ = band.shape
+    w = (p - 1) // 2
+    eye = jnp.eye(b, dtype=band.dtype)
+
+    def row(carry, a):
+        # carry: U rows i−w … i−1 as (w, w + 1, b, b) and their inverse diagonals (w, b, b)
+        u_prev, uinv_prev = carry
+        lrow = []
+        for k in range(w):  # L[i, i − w + k], j = i − w + k
+            acc = a[k]
+            for m in range(k):  # Σ over l = i − w + m < j of L[i, l] U[l, j]
+                acc = acc - lrow[m] @ u_prev[m, k - m]
+            lrow.append(acc @ uinv_prev[k])
+        urow = []
+        for k in range(w + 1):  # U[i, i + k]
+            acc = a[w + k]
+            for m in range(w):  # l = i − w + m, U[l, i + k] = u_prev[m, w − m + k]
+                off = w - m + k
+                if off <= w:
+                    acc = acc - lrow[m] @ u_prev[m, off]
+            urow.append(acc)
+        urow = jnp.stack(urow)
+        uinv = jnp.linalg.inv(urow[0])
+        lrow = jnp.stack(lrow) if w else jnp.zeros((0, b, b), band.dtype)
+        u_new = jnp.concatenate([u_prev[1:], urow[None]], axis=0)
+        uinv_new = jnp.concatenate([uinv_prev[1:], uinv[None]], axis=0)
+        return (u_new, uinv_new), (lrow, urow, uinv)
+
+    u0 = jnp.zeros((w, w + 1, b, b), band.dtype)
+    uinv0 = jnp.broadcast_to(eye, (w, b, b))
+    _, (lo, up, uinv) = jax.lax.scan(row, (u0, uinv0), band)
+    return lo, up, uinv
+
+
+def solve(factors: tuple[Array, Array, Array], rhs: Array) -> Array:
+    """Solve ``A x = rhs`` for ``rhs (n, b)`` from :func:`factor`'s output."""
+    lo, up, uinv = factors
+    n, w = lo.shape[:2]
+    b = rhs.shape[-1]
+
+    def fwd(prev, item):  # y_i = r_i − Σ L[i, i − w + k] y_{i − w + k}
+        lrow, r = item
+        y = r
+        for k in range(w):
+            y = y - lrow[k] @ prev[k]
+        return jnp.concatenate([prev[1:], y[None]], axis=0), y
+
+    _, y = jax.lax.scan(fwd, jnp.zeros((w, b), rhs.dtype), (lo, rhs))
+
+    def back(nxt, item):  # x_i = U_ii⁻¹ (y_i − Σ_{k ≥ 1} U[i, i + k] x_{i + k})
+        urow, ui, yi = item
+        acc = yi
+        for k in range(1, w + 1):
+            acc = acc - urow[k] @ nxt[k - 1]
+        x = ui @ acc
+        return jnp.concatenate([x[None], nxt[:-1]], axis=0), x
+
+    _, x = jax.lax.scan(back, jnp.zeros((w, b), rhs.dtype), (up, uinv, y), reverse=True)
+    return x
+
+
+class BlockBanded(lx.AbstractLinearSolver):
+    """A lineax solver for square operators on ``(n, b)`` arrays that are block-banded
+    with half-bandwidth ``bandwidth`` (in blocks): ``init`` materializes the band by
+    colouring (``(2w + 1) b`` operator products) and factors it; ``compute`` is two
+    scans. Transposes for implicit differentiation by transposing the band."""
+
+    bandwidth: int = eqx.field(static=True, default=1)
+
+    def init(self, operator: lx.AbstractLinearOperator, options: dict[str, Any]):
+        del options
+        struct = operator.in_structure()
+        if struct.shape != operator.out_structure().shape or len(struct.shape) != 2:
+            raise ValueError("BlockBanded: expected a square operator on (n, b) arrays")
+        n, b = struct.shape
+        band = materialize(operator.mv, n, b, self.bandwidth, struct.dtype)
+        return band, factor(band)
+
+    def compute(self, state, vector, options):
+        del options
+        _, factors = state
+        return solve(factors, vector), lx.RESULTS.successful, {}
+
+    def transpose(self, state, options):
+        band, _ = state
+        bt = band_transpose(band)
+        return (bt, factor(bt)), options
+
+    def conj(self, state, options):
+        return state, options
+
+    def assume_full_rank(self) -> bool:
+        return True

@@ -1,0 +1,203 @@
+"""The shared base of the rotation splines: knots, validation, segment lookup, and
+angular velocity and acceleration by forward-mode autodiff.
+
+A spline is an :class:`equinox.Module` (a pytree), built from strictly increasing knot
+times ``times (K,)`` shared by every track and keys ``(..., K, 4)``. Its curve is made
+of segments between *breakpoints* (the knot times, except for
+:class:`~rotjax.spline.CumulativeBSpline`); a subclass only says how to evaluate a given
+segment at given times (:meth:`AbstractSpline._segment`). Lookup is one
+``jnp.searchsorted`` over the breakpoints for all ``t`` at once: a time at a breakpoint
+belongs to the segment on its right, the last breakpoint to the last segment, and times
+outside the span use the end segments' formulas (extrapolation).
+
+Angular velocity is ``ω_b = 2 vec(q* ⊗ q̇)`` (body) or ``2 vec(q̇ ⊗ q*)`` (space), with
+``q̇`` from ``jax.jvp`` of the segment formula in ``t`` (conventions.md); the angular
+acceleration is the ``t``-derivative of the same vector, by a nested ``jax.jvp``. Every
+output depends only on its own ``t``, so one ``jvp`` with a tangent of ones gives the
+derivative at all ``T`` times at once; the values equal :mod:`rotjax.measure`'s.
+"""
+
+from __future__ import annotations
+
+import abc
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from rotjax._arrays import Array, ArrayLike, as_float_array, check_last, promote
+from rotjax.measure import FRAMES, _omega
+from rotjax.quaternion import _normalize
+
+__all__ = ["AbstractSpline", "AbstractQuaternionCubic"]
+
+
+def _is_concrete(*arrays: Array) -> bool:
+    return not any(isinstance(a, jax.core.Tracer) for a in arrays)
+
+
+def check_knots(
+    times: ArrayLike, keys: ArrayLike, min_keys: int = 2, last: int = 4
+) -> tuple[Array, Array]:
+    """Validate and promote ``times (K,)`` and ``keys (..., K, last)``.
+
+    Shapes are checked always (they are static); on concrete values, also that the
+    times are finite and strictly increasing and that the keys are finite. Raises
+    ValueError naming the argument, what it got and what was expected.
+    """
+    times = as_float_array(times, "times")
+    keys = check_last(keys, last, "keys", "K keys along axis -2")
+    if times.ndim != 1:
+        raise ValueError(f"times: expected shape (K,), got shape {times.shape}")
+    if keys.ndim < 2:
+        raise ValueError(f"keys: expected shape (..., K, {last}), got shape {keys.shape}")
+    k = keys.shape[-2]
+    if k < min_keys:
+        raise ValueError(f"keys: expected at least {min_keys} keys along axis -2, got {k}")
+    if times.shape[0] != k:
+        raise ValueError(
+            f"times: expected one time per key, {k} for keys of shape {keys.shape}, "
+            f"got {times.shape[0]}"
+        )
+    if _is_concrete(times):
+        tv = np.asarray(times)
+        if not np.all(np.isfinite(tv)):
+            raise ValueError(f"times: expected finite values, got {tv}")
+        if not np.all(np.diff(tv) > 0):
+            bad = int(np.argmax(~(np.diff(tv) > 0)))
+            raise ValueError(
+                f"times: expected strictly increasing values, got times[{bad}] = {tv[bad]} "
+                f">= times[{bad + 1}] = {tv[bad + 1]}"
+            )
+    if _is_concrete(keys) and not bool(jnp.all(jnp.isfinite(keys))):
+        raise ValueError("keys: expected finite values, got NaN or inf")
+    times, keys = promote(times, keys)
+    return times, keys
+
+
+def check_boundary(boundary: object, allowed: tuple[str, ...]) -> str:
+    if not isinstance(boundary, str) or boundary not in allowed:
+        raise ValueError(f"boundary: expected one of {allowed}, got {boundary!r}")
+    return boundary
+
+
+def _check_frame(frame: object) -> None:
+    if frame not in FRAMES:
+        raise ValueError(f"frame: expected 'body' or 'space', got {frame!r}")
+
+
+class AbstractSpline(eqx.Module):
+    """Base of the rotation splines (see the module docstring for the conventions).
+
+    Subclasses hold ``times (K,)`` and implement :meth:`_segment`; breakpoints default
+    to ``times``.
+    """
+
+    times: eqx.AbstractVar[Array]
+
+    @property
+    def breaks(self) -> Array:
+        """Segment boundaries ``(S + 1,)``: the knot times unless the spline says otherwise."""
+        return self.times
+
+    @abc.abstractmethod
+    def _segment(self, idx: Array, t: Array) -> Array:
+        """The curve of segment ``idx (T,)`` (int) at times ``t (T,)``: ``(..., T, 4)``."""
+
+    def _local(self, idx: Array, t: Array) -> Array:
+        """``u = (t − b_i) / (b_{i+1} − b_i)``, the segment's own parameter (0 to 1 inside)."""
+        b = self.breaks
+        return (t - b[idx]) / (b[idx + 1] - b[idx])
+
+    def segment_index(self, t: ArrayLike) -> Array:
+        """Segment of each time, ``(T,)`` int (or a scalar): ``searchsorted`` on the
+        breakpoints, right-continuous, clipped to the end segments."""
+        b = self.breaks
+        t = jnp.asarray(t, b.dtype)
+        i = jnp.searchsorted(b, t, side="right") - 1
+        return jnp.clip(i, 0, b.shape[0] - 2)
+
+    def _times(self, t: ArrayLike) -> tuple[Array, bool]:
+        t = as_float_array(t, "t")
+        if t.ndim > 1:
+            raise ValueError(f"t: expected a scalar or shape (T,), got shape {t.shape}")
+        return jnp.atleast_1d(t).astype(self.times.dtype), t.ndim == 0
+
+    def __call__(self, t: ArrayLike) -> Array:
+        """Unit quaternions: ``(..., T, 4)`` for ``t (T,)``, ``(..., 4)`` for a scalar."""
+        ts, scalar = self._times(t)
+        out = self._segment(self.segment_index(ts), ts)
+        return out[..., 0, :] if scalar else out
+
+    def _velocity(self, idx: Array, ts: Array, frame: str) -> Array:
+        q, qdot = jax.jvp(lambda s: self._segment(idx, s), (ts,), (jnp.ones_like(ts),))
+        return _omega(q, qdot, frame)
+
+    def _acceleration(self, idx: Array, ts: Array, frame: str) -> Array:
+        _, wdot = jax.jvp(
+            lambda s: self._velocity(idx, s, frame), (ts,), (jnp.ones_like(ts),)
+        )
+        return wdot
+
+    def angular_velocity(self, t: ArrayLike, frame: str = "body") -> Array:
+        """``ω(t)``: ``(..., T, 3)`` for ``t (T,)``, ``(..., 3)`` for a scalar; radians per
+        unit of ``t``, body or space frame (module docstring)."""
+        _check_frame(frame)
+        ts, scalar = self._times(t)
+        out = self._velocity(self.segment_index(ts), ts, frame)
+        return out[..., 0, :] if scalar else out
+
+    def angular_acceleration(self, t: ArrayLike, frame: str = "body") -> Array:
+        """``ω̇(t)``, shaped as :meth:`angular_velocity`; ``ω̇_space = R(q) ω̇_body``."""
+        _check_frame(frame)
+        ts, scalar = self._times(t)
+        out = self._acceleration(self.segment_index(ts), ts, frame)
+        return out[..., 0, :] if scalar else out
+
+    def one_sided(self, t: ArrayLike, side: str = "left", order: int = 0) -> Array:
+        """The left (``side="left"``, the segment ending at a breakpoint) or right limit
+        at ``t (T,)`` of the curve (``order=0``), of ``ω_b`` (1) or of ``ω̇_b`` (2): for
+        checking continuity at the knots."""
+        ts, scalar = self._times(t)
+        idx = self.segment_index(ts)
+        if side == "left":
+            b = self.breaks
+            idx = jnp.where((idx > 0) & (ts == b[idx]), idx - 1, idx)
+        elif side != "right":
+            raise ValueError(f"side: expected 'left' or 'right', got {side!r}")
+        if order == 0:
+            out = self._segment(idx, ts)
+        elif order == 1:
+            out = self._velocity(idx, ts, "body")
+        elif order == 2:
+            out = self._acceleration(idx, ts, "body")
+        else:
+            raise ValueError(f"order: expected 0, 1 or 2, got {order!r}")
+        return out[..., 0, :] if scalar else out
+
+
+def gather(coeffs: Array, idx: Array) -> Array:
+    """``coeffs[..., idx, :, :]``: per-segment coefficients ``(..., S, n, c)`` at ``idx
+    (T,)``, giving ``(..., T, n, c)``."""
+    return jnp.take(coeffs, idx, axis=-3)
+
+
+def horner(c: Array, u: Array) -> Array:
+    """``Σ_k c[..., k, :] u^k`` for gathered coefficients ``(..., T, n, c)`` and ``u (T,)``."""
+    u = u[:, None]
+    out = c[..., -1, :]
+    for k in range(c.shape[-2] - 2, -1, -1):
+        out = c[..., k, :] + u * out
+    return out
+
+
+class AbstractQuaternionCubic(AbstractSpline):
+    """A piecewise cubic on R⁴, normalized: ``q(t) = p(u)/|p(u)|`` with per-segment
+    power-basis coefficients ``coeffs (..., K−1, 4, 4)`` (axis −2: powers of ``u``, axis
+    −1: components). The shared evaluator of the "quaternions as linear" splines."""
+
+    coeffs: eqx.AbstractVar[Array]
+
+    def _segment(self, idx: Array, t: Array) -> Array:
+        return _normalize(horner(gather(self.coeffs, idx), self._local(idx, t)))

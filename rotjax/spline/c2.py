@@ -1,0 +1,246 @@
+"""C² interpolating rotation splines, their knot rates found by Newton's method."""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+
+from rotjax._arrays import Array, ArrayLike, check_last
+from rotjax._banded import BlockBanded
+from rotjax.conversions import _exp, _log
+from rotjax.neighborhood import _unflip
+from rotjax.quaternion import _angle, _conj, _mul
+from rotjax.so3 import _jacobian
+from rotjax.spline._base import (
+    AbstractSpline,
+    _is_concrete,
+    check_boundary,
+    check_knots,
+    gather,
+    horner,
+)
+from rotjax.spline._cubic import slopes
+
+__all__ = ["C2Spline"]
+
+BOUNDARIES = ("natural", "clamped", "periodic")
+
+
+def _matvec(m: Array, v: Array) -> Array:
+    return jnp.einsum("...ij,...j->...i", m, v)
+
+
+def _segments(w: Array, delta: Array, h: Array) -> tuple[Array, Array, Array]:
+    """Cubic coefficients ``r(s) = a1 s + a2 s² + a3 s³`` of every segment for knot rates
+    ``w (K, 3)``: ``r(0) = 0``, ``r'(0) = w_i``, ``r(h) = Δ_i``, ``r'(h) = J_r(Δ_i)⁻¹ w_{i+1}``."""
+    hh = h[:, None]
+    v = _matvec(_jacobian(delta, inverse=True, sign=-1.0), w[..., 1:, :])
+    a1 = w[..., :-1, :]
+    a2 = (3.0 * delta - hh * (2.0 * a1 + v)) / hh**2
+    a3 = (-2.0 * delta + hh * (a1 + v)) / hh**3
+    return a1, a2, a3, v
+
+
+def _accelerations(w: Array, delta: Array, h: Array) -> tuple[Array, Array]:
+    """Body angular acceleration at the start and at the end of every segment."""
+    a1, a2, a3, v = _segments(w, delta, h)
+    start = 2.0 * a2  # ω̇ = J_r(0) r'' + (d/ds J_r(r)) r' = r''(0) at r = 0
+    rdd = 2.0 * a2 + 6.0 * a3 * h[:, None]
+    jr, djr = jax.jvp(lambda r: _jacobian(r, inverse=False, sign=-1.0), (delta,), (v,))
+    end = _matvec(jr, rdd) + _matvec(djr, v)
+    return start, end
+
+
+def _residual(w: Array, args) -> Array:
+    """The equations of one track for rates ``w (K, 3)``, ``(K, 3)``: acceleration jumps at
+    the interior knots between the two end conditions (natural or clamped). Row ``i``
+    involves ``w_{i−1}, w_i, w_{i+1}`` only, so the Jacobian is block-tridiagonal."""
+    delta, h, ends, boundary = args
+    start, end = _accelerations(w, delta, h)
+    jump = end[:-1] - start[1:]
+    if boundary == "natural":
+        first, last = start[:1], end[-1:]
+    else:
+        first, last = w[:1] - ends[0][None], w[-1:] - ends[1][None]
+    return jnp.concatenate([first, jump, last], axis=0)
+
+
+def _fold(n: int) -> np.ndarray:
+    """The order ``0, n−1, 1, n−2, 2, …``: cyclic neighbours end up at most two apart, so a
+    block-cyclic-tridiagonal matrix becomes block-pentadiagonal."""
+    order = np.empty(n, dtype=int)
+    order[0::2] = np.arange((n + 1) // 2)
+    order[1::2] = n - 1 - np.arange(n // 2)
+    return order
+
+
+def _periodic_residual(u: Array, args) -> Array:
+    """Periodic equations in the folded order: ``u (K−1, 3)`` are the rates of knots
+    ``0 … K−2`` (``w_{K−1} = w_0``); row ``j`` is the acceleration jump at knot ``j``, across
+    the wrap for ``j = 0``."""
+    delta, h, _, _ = args
+    order = _fold(u.shape[0])
+    w = jnp.zeros_like(u).at[order].set(u)
+    start, end = _accelerations(jnp.concatenate([w, w[:1]], axis=0), delta, h)
+    return (jnp.roll(end, 1, axis=0) - start)[order]
+
+
+def _solve_one(delta, h, ends, boundary, rtol, atol, max_steps):
+    """Knot rates of one track: Newton (optimistix) from the Euclidean spline's rates,
+    each step a block-banded LU of the Jacobian (:class:`rotjax._banded.BlockBanded`),
+    implicit differentiation through the root. Returns ``(w (K, 3), ok, residual,
+    steps)``."""
+    args = (delta, h, ends, boundary)
+    if boundary == "periodic":
+        order = _fold(delta.shape[0])
+        w0 = slopes(h, delta, "periodic")[:-1][order]
+        fn, linear = _periodic_residual, BlockBanded(bandwidth=2)
+    else:
+        w0 = slopes(h, delta, boundary, ends[0], ends[1])
+        fn, linear = _residual, BlockBanded(bandwidth=1)
+    solver = optx.Newton(rtol=rtol, atol=atol, linear_solver=linear)
+    sol = optx.root_find(
+        fn, solver, w0, args, max_steps=max_steps, adjoint=optx.ImplicitAdjoint(), throw=False
+    )
+    finite = jnp.all(jnp.isfinite(sol.value))
+    y = jnp.where(finite, sol.value, w0)
+    res = jnp.max(jnp.abs(fn(y, args)))
+    if boundary == "periodic":
+        y = jnp.zeros_like(y).at[order].set(y)
+        y = jnp.concatenate([y, y[:1]], axis=0)
+    ok = finite & (sol.result == optx.RESULTS.successful)
+    return y, ok, res, sol.stats["num_steps"]
+
+
+def _tolerances(dtype) -> tuple[float, float]:
+    return (1e-10, 1e-10) if jnp.finfo(dtype).bits == 64 else (1e-5, 1e-5)
+
+
+class C2Spline(AbstractSpline):
+    r"""Interpolating rotation spline with continuous angular acceleration.
+
+    On segment ``i``, ``q(t) = q_i ⊗ exp(r_i(s))``, ``s = t − t_i``, with ``r_i`` the cubic
+    Hermite curve in R³ from ``r_i(0) = 0`` to ``r_i(h_i) = Δ_i = log(q_i* ⊗ q_{i+1})`` whose
+    end tangents make the body angular velocity ``ω_b = J_r(r) r'`` equal the knot rates
+    ``w_i`` and ``w_{i+1}``: ``r_i'(0) = w_i``, ``r_i'(h_i) = J_r(Δ_i)⁻¹ w_{i+1}`` (the
+    construction of scipy's ``RotationSpline``, after Kang and Park's C² rotation
+    splines). So the curve interpolates and its angular velocity is continuous for any
+    rates; the rates are the root of the ``3K`` equations
+
+    * at each interior knot, the jump of the body angular acceleration, with
+      ``ω̇_b(h) = J_r(Δ) r''(h) + (d/ds J_r(r(s))) r'(h)`` at the end of a segment and
+      ``ω̇_b(0) = r''(0)`` at its start;
+    * ``boundary="natural"``: ``ω̇ = 0`` at both ends; ``"clamped"``: ``w_0, w_{K−1}`` equal
+      ``end_velocities = (w_start, w_end)`` (body frame, each ``(..., 3)``);
+      ``"periodic"``: the last key is the first key's rotation, ``w_{K−1} = w_0`` and the
+      acceleration is continuous across the wrap.
+
+    The equations are solved by Newton's method (``optimistix.root_find`` with
+    ``optimistix.Newton``), not by a fixed number of fixed-point steps. Equation ``i``
+    involves the rates of knots ``i − 1, i, i + 1`` only, so each Newton step materializes
+    the block-tridiagonal Jacobian with 9 Jacobian-vector products and solves it by block
+    LU in ``O(K)`` (:mod:`rotjax._banded`; periodic ends: the cyclic system in the folded
+    order ``0, K−2, 1, K−3, …``, block-pentadiagonal). The start is the Euclidean cubic
+    spline's rates for the increments ``Δ_i`` (:mod:`rotjax.spline._cubic`): on a single
+    axis ``J_r`` is the identity along the axis, the equations *are* that linear system,
+    and the spline is exactly the natural (clamped, periodic) cubic spline of the angle.
+    Gradients with respect to ``keys``, ``times`` and ``end_velocities`` pass through the
+    root by implicit differentiation.
+
+    ``C2Spline(times (K,), keys (..., K, 4), boundary="natural", end_velocities=None,
+    max_steps=32)``, ``K >= 2``. Each track is solved on its own (``vmap``); the results
+
+    * ``rates (..., K, 3)``: the knot rates ``w_i`` (body angular velocity at the knots);
+    * ``converged (...)``: bool, Newton's own test passed and the residual is finite;
+    * ``residual (...)``: the largest component of the unpreconditioned equations at the
+      solution, an angular acceleration (rad per unit of ``t`` squared), 0 when exact.
+
+    A track that does not converge keeps its best iterate; nothing raises under ``jit``.
+    Steps between keys must stay below π (the shortest arcs are used); tested up to 170°
+    and on uneven spacing.
+    """
+
+    times: Array
+    keys: Array
+    rates: Array
+    coeffs: Array
+    converged: Array
+    residual: Array
+    num_steps: Array
+    boundary: str = eqx.field(static=True)
+
+    def __init__(
+        self,
+        times: ArrayLike,
+        keys: ArrayLike,
+        boundary: str = "natural",
+        end_velocities: tuple[ArrayLike, ArrayLike] | None = None,
+        max_steps: int = 32,
+    ):
+        boundary = check_boundary(boundary, BOUNDARIES)
+        times, keys = check_knots(times, keys)
+        batch = keys.shape[:-2]
+        k = keys.shape[-2]
+        if boundary == "clamped":
+            if end_velocities is None or len(end_velocities) != 2:
+                raise ValueError(
+                    "end_velocities: expected (w_start, w_end), each (..., 3), for "
+                    f"boundary='clamped', got {end_velocities!r}"
+                )
+            ws = check_last(end_velocities[0], 3, "end_velocities[0]")
+            we = check_last(end_velocities[1], 3, "end_velocities[1]")
+            for name, v in (("end_velocities[0]", ws), ("end_velocities[1]", we)):
+                try:
+                    np.broadcast_to(np.empty(v.shape[:-1]), batch)
+                except ValueError:
+                    raise ValueError(
+                        f"{name}: expected shape (..., 3) broadcasting to the keys' batch "
+                        f"{batch}, got shape {v.shape}"
+                    ) from None
+            ends = jnp.stack(
+                [jnp.broadcast_to(ws, batch + (3,)), jnp.broadcast_to(we, batch + (3,))], -2
+            ).astype(keys.dtype)
+        else:
+            if end_velocities is not None:
+                raise ValueError(
+                    f"end_velocities: only for boundary='clamped', got boundary={boundary!r}"
+                )
+            ends = jnp.zeros(batch + (2, 3), keys.dtype)
+        keys = _unflip(keys)
+        if boundary == "periodic" and _is_concrete(keys):
+            gap = float(jnp.max(_angle(_mul(_conj(keys[..., 0, :]), keys[..., -1, :]))))
+            if gap > 1e3 * float(jnp.finfo(keys.dtype).eps) ** 0.5:
+                raise ValueError(
+                    "keys: boundary='periodic' expects the last key to be the first key's "
+                    f"rotation, got a rotation angle of {gap:.3g} rad between them"
+                )
+        h = jnp.diff(times)
+        delta = _log(_mul(_conj(keys[..., :-1, :]), keys[..., 1:, :]))
+        rtol, atol = _tolerances(keys.dtype)
+        flat_d = delta.reshape((-1, k - 1, 3))
+        flat_e = ends.reshape((-1, 2, 3))
+        solve = jax.vmap(
+            lambda d, e: _solve_one(d, h, e, boundary, rtol, atol, max_steps)
+        )
+        w, ok, res, steps = solve(flat_d, flat_e)
+        w = w.reshape(batch + (k, 3))
+        a1, a2, a3, _ = _segments(w, delta, h)
+        hh = h[:, None]
+        self.times = times
+        self.keys = keys
+        self.rates = w
+        # A zero constant term kept on purpose: XLA:CPU fuses the four-term Horner into
+        # the exponential 3x faster than ``u * (three terms)`` (measured, 10⁷ samples).
+        self.coeffs = jnp.stack([jnp.zeros_like(a1), hh * a1, hh**2 * a2, hh**3 * a3], axis=-2)
+        self.residual = res.reshape(batch)
+        self.converged = (ok & jnp.isfinite(res)).reshape(batch)
+        self.num_steps = steps.reshape(batch)
+        self.boundary = boundary
+
+    def _segment(self, idx: Array, t: Array) -> Array:
+        u = self._local(idx, t)
+        r = horner(gather(self.coeffs, idx), u)
+        return _mul(jnp.take(self.keys, idx, axis=-2), _exp(r))

@@ -1,0 +1,75 @@
+"""Shoemake's squad, with inner control points for non-uniform knots."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from rotjax._arrays import Array, ArrayLike
+from rotjax.conversions import _exp, _log
+from rotjax.neighborhood import _unflip
+from rotjax.quaternion import _conj, _mul
+from rotjax.spline._base import AbstractSpline, check_knots
+
+__all__ = ["Squad"]
+
+
+def _scale(v: Array, s: Array) -> Array:
+    return v * s[:, None]
+
+
+class Squad(AbstractSpline):
+    """Spherical quadrangle interpolation (Shoemake, "Animating rotation with quaternion
+    curves", SIGGRAPH 1985; squad form from Shoemake's 1987 course notes):
+
+        squad(u) = slerp(slerp(q_i, q_{i+1}, u), slerp(s_i, s_{i+1}, u), 2u(1 − u))
+
+    on segment ``i`` with ``u = (t − t_i)/h_i``, every slerp written ``a ⊗ exp(u log(a* ⊗ b))``
+    (rotation vectors, so that ``u`` outside ``[0, 1]`` extrapolates along the same arcs).
+
+    Inner points for any spacing (a derivation, not Shoemake's uniform rule). With
+    ``L_i = log(q_i* ⊗ q_{i+1})`` and ``s_j = q_j ⊗ exp(a_j)``, the weight ``2u(1 − u)``
+    vanishes at both ends, so the body velocity at ``u = 0`` is ``(L_i + 2 a_i)/h_i`` and at
+    ``u = 1`` is ``(L_i − 2 a_{i+1})/h_i`` exactly (the slerp ``q_i exp(u L_i)`` has the
+    constant body velocity ``L_i``). Equal velocities on both sides of knot ``j`` give
+
+        a_j = (h_j L_{j−1} − h_{j−1} L_j) / (2 (h_{j−1} + h_j)),
+
+    which for ``h_{j−1} = h_j`` is Shoemake's ``a_j = −(log(q_j* q_{j+1}) + log(q_j* q_{j−1}))/4``
+    (in rotation-vector units; his quaternion logs are half of these). At the ends
+    ``a_0 = a_{K−1} = 0``. The keys are unflipped first, so each ``L_i`` is the short arc.
+
+    ``Squad(times (K,), keys (..., K, 4))``, ``K >= 2``. Interpolating, with continuous
+    angular velocity at the knots (the angular acceleration jumps). ``inner (..., K, 4)``
+    holds the ``s_j``. Cost per sample: three ``exp`` and one ``log``.
+    """
+
+    times: Array
+    keys: Array
+    inner: Array
+    arcs: Array
+    inner_arcs: Array
+
+    def __init__(self, times: ArrayLike, keys: ArrayLike):
+        times, keys = check_knots(times, keys)
+        keys = _unflip(keys)
+        h = jnp.diff(times)
+        arcs = _log(_mul(_conj(keys[..., :-1, :]), keys[..., 1:, :]))  # L_i (..., K−1, 3)
+        h0, h1 = h[:-1, None], h[1:, None]
+        a = (h1 * arcs[..., :-1, :] - h0 * arcs[..., 1:, :]) / (2.0 * (h0 + h1))
+        zero = jnp.zeros_like(arcs[..., :1, :])
+        a = jnp.concatenate([zero, a, zero], axis=-2)
+        inner = _mul(keys, _exp(a))
+        self.times = times
+        self.keys = keys
+        self.inner = inner
+        self.arcs = arcs
+        self.inner_arcs = _log(_mul(_conj(inner[..., :-1, :]), inner[..., 1:, :]))
+
+    def _segment(self, idx: Array, t: Array) -> Array:
+        u = self._local(idx, t)
+        q = jnp.take(self.keys, idx, axis=-2)
+        s = jnp.take(self.inner, idx, axis=-2)
+        a = _mul(q, _exp(_scale(jnp.take(self.arcs, idx, axis=-2), u)))
+        b = _mul(s, _exp(_scale(jnp.take(self.inner_arcs, idx, axis=-2), u)))
+        w = 2.0 * u * (1.0 - u)
+        return _mul(a, _exp(_scale(_log(_mul(_conj(a), b)), w)))
