@@ -28,7 +28,7 @@ import numpy as np
 
 from rotjax._arrays import Array, ArrayLike, as_float_array, check_last, promote
 from rotjax.measure import FRAMES, _omega
-from rotjax.quaternion import _normalize
+from rotjax.quaternion import _normalize, _rotate
 
 __all__ = ["AbstractSpline", "AbstractQuaternionCubic"]
 
@@ -118,63 +118,70 @@ class AbstractSpline(eqx.Module):
         i = jnp.searchsorted(b, t, side="right") - 1
         return jnp.clip(i, 0, b.shape[0] - 2)
 
-    def _times(self, t: ArrayLike) -> tuple[Array, bool]:
-        t = as_float_array(t, "t")
-        if t.ndim > 1:
-            raise ValueError(f"t: expected a scalar or shape (T,), got shape {t.shape}")
-        return jnp.atleast_1d(t).astype(self.times.dtype), t.ndim == 0
-
     def __call__(self, t: ArrayLike) -> Array:
         """Unit quaternions: ``(..., T, 4)`` for ``t (T,)``, ``(..., 4)`` for a scalar."""
-        ts, scalar = self._times(t)
-        out = self._segment(self.segment_index(ts), ts)
-        return out[..., 0, :] if scalar else out
-
-    def _velocity(self, idx: Array, ts: Array, frame: str) -> Array:
-        q, qdot = jax.jvp(lambda s: self._segment(idx, s), (ts,), (jnp.ones_like(ts),))
-        return _omega(q, qdot, frame)
-
-    def _acceleration(self, idx: Array, ts: Array, frame: str) -> Array:
-        _, wdot = jax.jvp(
-            lambda s: self._velocity(idx, s, frame), (ts,), (jnp.ones_like(ts),)
-        )
-        return wdot
+        return self._evaluate(t, 0, "body", "right")
 
     def angular_velocity(self, t: ArrayLike, frame: str = "body") -> Array:
         """``ω(t)``: ``(..., T, 3)`` for ``t (T,)``, ``(..., 3)`` for a scalar; radians per
         unit of ``t``, body or space frame (module docstring)."""
-        _check_frame(frame)
-        ts, scalar = self._times(t)
-        out = self._velocity(self.segment_index(ts), ts, frame)
-        return out[..., 0, :] if scalar else out
+        return self._evaluate(t, 1, frame, "right")
 
     def angular_acceleration(self, t: ArrayLike, frame: str = "body") -> Array:
         """``ω̇(t)``, shaped as :meth:`angular_velocity`; ``ω̇_space = R(q) ω̇_body``."""
-        _check_frame(frame)
-        ts, scalar = self._times(t)
-        out = self._acceleration(self.segment_index(ts), ts, frame)
-        return out[..., 0, :] if scalar else out
+        return self._evaluate(t, 2, frame, "right")
 
     def one_sided(self, t: ArrayLike, side: str = "left", order: int = 0) -> Array:
-        """The left (``side="left"``, the segment ending at a breakpoint) or right limit
-        at ``t (T,)`` of the curve (``order=0``), of ``ω_b`` (1) or of ``ω̇_b`` (2): for
+        """The left (``side="left"``: at a breakpoint, the segment that ends there) or right
+        limit at ``t`` of the curve (``order=0``), of ``ω_b`` (1) or of ``ω̇_b`` (2): for
         checking continuity at the knots."""
-        ts, scalar = self._times(t)
-        idx = self.segment_index(ts)
-        if side == "left":
-            b = self.breaks
-            idx = jnp.where((idx > 0) & (ts == b[idx]), idx - 1, idx)
-        elif side != "right":
+        if side not in ("left", "right"):
             raise ValueError(f"side: expected 'left' or 'right', got {side!r}")
-        if order == 0:
-            out = self._segment(idx, ts)
-        elif order == 1:
-            out = self._velocity(idx, ts, "body")
-        elif order == 2:
-            out = self._acceleration(idx, ts, "body")
-        else:
+        if order not in (0, 1, 2):
             raise ValueError(f"order: expected 0, 1 or 2, got {order!r}")
-        return out[..., 0, :] if scalar else out
+        return self._evaluate(t, order, "body", side)
+
+    def _evaluate(self, t: ArrayLike, order: int, frame: str, side: str) -> Array:
+        _check_frame(frame)
+        t = as_float_array(t, "t")
+        if t.ndim > 1:
+            raise ValueError(f"t: expected a scalar or shape (T,), got shape {t.shape}")
+        ts = jnp.atleast_1d(t).astype(self.times.dtype)
+        left = jnp.asarray(side == "left")
+        if order == 0:
+            out = _values(self, ts, left)
+        else:
+            q, w, wdot = _derivatives(self, ts, left)
+            out = w if order == 1 else wdot
+            if frame == "space":
+                out = _rotate(q, out)
+        return out[..., 0, :] if t.ndim == 0 else out
+
+
+def _index(spline: AbstractSpline, ts: Array, left: Array) -> Array:
+    idx = spline.segment_index(ts)
+    return jnp.where(left & (idx > 0) & (ts == spline.breaks[idx]), idx - 1, idx)
+
+
+@eqx.filter_jit
+def _values(spline: AbstractSpline, ts: Array, left: Array) -> Array:
+    """The curve at ``ts``: one compilation per spline type, shapes and dtype."""
+    return spline._segment(_index(spline, ts, left), ts)
+
+
+@eqx.filter_jit
+def _derivatives(spline: AbstractSpline, ts: Array, left: Array) -> tuple[Array, Array, Array]:
+    """``(q, ω_b, ω̇_b)`` at ``ts`` from nested ``jax.jvp`` (``ω_s = R ω_b`` and, since
+    ``d/dt (R ω_b) = R ω̇_b``, ``ω̇_s = R ω̇_b``)."""
+    idx = _index(spline, ts, left)
+    ones = jnp.ones_like(ts)
+
+    def velocity(s: Array) -> tuple[Array, Array]:
+        q, qdot = jax.jvp(lambda x: spline._segment(idx, x), (s,), (ones,))
+        return q, _omega(q, qdot, "body")
+
+    (q, w), (_, wdot) = jax.jvp(velocity, (ts,), (ones,))
+    return q, w, wdot
 
 
 def gather(coeffs: Array, idx: Array) -> Array:
