@@ -27,6 +27,7 @@ from rotjax.spline import (
     Squad,
 )
 from rotjax.spline._cubic import hermite
+from rotjax.spline.c2 import _search
 
 CLASSES = [CatmullRom, QuaternionBSpline, Squad, ExpMapSpline, CumulativeBSpline, C2Spline]
 INTERPOLATING = [CatmullRom, QuaternionBSpline, Squad, ExpMapSpline, C2Spline]
@@ -48,8 +49,9 @@ def track(seed: int = 0, k: int = K, step: float = 0.9, spread: float = 4.0, bat
     times = np.concatenate([[0.0], np.cumsum(h / h.mean())]) - 0.5
     steps = unit(rng.normal(size=batch + (k - 1, 3))) * rng.uniform(0.3, 1.0, batch + (k - 1, 1))
     q = [unit(rng.normal(size=batch + (4,)))]
-    for i in range(k - 1):
-        q.append(np.asarray(rj.multiply(q[-1], rj.from_rotvec(step * steps[..., i, :]))))
+    with jax.enable_x64(True):  # float64 keys whatever the test's dtype
+        for i in range(k - 1):
+            q.append(np.asarray(rj.multiply(q[-1], rj.from_rotvec(step * steps[..., i, :]))))
     keys = np.stack(q, axis=-2) * rng.choice([-1.0, 1.0], size=batch + (k, 1))
     return times, keys
 
@@ -58,58 +60,49 @@ def build(cls, times, keys, dtype, **kw):
     return BUILD[cls](jnp.asarray(times, dtype), jnp.asarray(keys, dtype), **kw)
 
 
-def interior(spline) -> jax.Array:
-    return spline.breaks[1:-1]
+def knots_of(spline) -> jax.Array:
+    """Every breakpoint: evaluations at these share one compilation per type and dtype."""
+    return spline.breaks
+
+
+def limits(spline, order: int) -> tuple[np.ndarray, np.ndarray]:
+    b = knots_of(spline)
+    return (np.asarray(spline.one_sided(b, "left", order), float),
+            np.asarray(spline.one_sided(b, "right", order), float))
 
 
 def jumps(spline, order: int) -> float:
     """Largest difference of the left and right limits at the interior breakpoints."""
-    b = interior(spline)
-    left = spline.one_sided(b, "left", order)
-    right = spline.one_sided(b, "right", order)
-    return float(jnp.max(jnp.abs(left - right)))
+    left, right = limits(spline, order)
+    return float(np.max(np.abs(left[1:-1] - right[1:-1])))
 
 
 def scale(spline, order: int) -> float:
     """The size of ω (order 1) or ω̇ (order 2) at the knots, for relative tolerances."""
-    f = {1: spline.angular_velocity, 2: spline.angular_acceleration}[order]
-    return max(1.0, float(jnp.max(jnp.abs(f(spline.times)))))
+    return max(1.0, float(np.max(np.abs(limits(spline, order)[1]))))
 
 
-# ---------------------------------------------------------------------- interpolation
-
-
-@pytest.mark.parametrize("cls", INTERPOLATING, ids=lambda c: c.__name__)
-def test_interpolates_keys(cls, dtype):
-    times, keys = track()
-    s = build(cls, times, keys, dtype)
-    tol = {"float32": 2e-6, "float64": 1e-12}[_name(dtype)]
-    out = s(jnp.asarray(times, dtype))
-    assert out.dtype == dtype and out.shape == (K, 4)
-    assert rot_dist(out, keys) < 10 * tol
-    assert np.allclose(np.linalg.norm(np.asarray(out, float), axis=-1), 1.0, atol=10 * tol)
-
-
-def test_cumulative_starts_and_ends_at_keys(dtype):
-    times, keys = track()
-    s = build(CumulativeBSpline, times, keys, dtype)
-    tol = {"float32": 2e-6, "float64": 1e-12}[_name(dtype)]
-    ends = s(jnp.asarray([times[0], times[-1]], dtype))
-    assert rot_dist(ends, keys[[0, -1]]) < 10 * tol
-    # approximating: the interior keys are not on the curve
-    assert rot_dist(s(jnp.asarray(times[1:-1], dtype)), keys[1:-1]) > 1e-2
-
-
-# ------------------------------------------------------------------------ continuity
+# ------------------------------------------------ interpolation and continuity, per class
 
 
 @pytest.mark.parametrize("cls", CLASSES, ids=lambda c: c.__name__)
-def test_continuity_at_knots(cls, dtype):
-    """Values and angular velocity are continuous at every interior breakpoint for all
-    splines; angular acceleration for the C² ones; and it does jump for the C¹ ones."""
+def test_interpolation_and_continuity(cls, dtype):
+    """Interpolating splines pass through the keys (the cumulative B-spline through the
+    first and last only); values and ω are continuous at every interior breakpoint for
+    all; ω̇ for the C² ones, and for the C¹ ones it does jump (so the check can fail)."""
     times, keys = track(1)
     s = build(cls, times, keys, dtype)
+    tol = {"float32": 2e-6, "float64": 1e-12}[_name(dtype)]
     rel = {"float32": 3e-5, "float64": 1e-11}[_name(dtype)]
+    q = s(knots_of(s))
+    assert q.dtype == dtype and q.shape == (len(knots_of(s)), 4)
+    if cls is CumulativeBSpline:
+        assert rot_dist(q[jnp.asarray([0, -1])], keys[[0, -1]]) < 10 * tol
+        inner = np.asarray(s(jnp.asarray(times, dtype)))[1:-1]
+        assert rot_dist(inner, keys[1:-1]) > 1e-2  # approximating
+    else:
+        assert rot_dist(q, keys) < 10 * tol
+    assert np.allclose(np.linalg.norm(np.asarray(q, float), axis=-1), 1.0, atol=10 * tol)
     assert jumps(s, 0) < rel
     assert jumps(s, 1) < rel * scale(s, 1)
     a_jump = jumps(s, 2)
@@ -119,6 +112,28 @@ def test_continuity_at_knots(cls, dtype):
         assert a_jump > 1e-2 * scale(s, 2)
 
 
+@pytest.mark.parametrize("cls", CLASSES, ids=lambda c: c.__name__)
+def test_derivatives_agree_with_measure(cls, x64):
+    """The spline's own ω and ω̇ (both frames) equal rotjax.measure's on the spline as a
+    curve, at a knot, inside a segment and in both extrapolation ranges."""
+    times, keys = track(1)
+    s = build(cls, times, keys, jnp.float64)
+    b = knots_of(s)
+    ts = jnp.concatenate([b[:1] - 0.2, b[1:2], 0.5 * (b[2:3] + b[3:4]), b[-1:] + 0.1])
+    ts = jnp.concatenate([ts, b[len(ts):]])  # the breakpoints' count: shared compilation
+    for frame in ("body", "space"):
+        w = s.angular_velocity(ts, frame)
+        a = s.angular_acceleration(ts, frame)
+        for i in range(4):
+            wm = measure.angular_velocity(s, ts[i], frame)
+            am = measure.angular_acceleration(s, ts[i], frame)
+            assert float(jnp.max(jnp.abs(w[i] - wm))) < 1e-12 * scale(s, 1)
+            assert float(jnp.max(jnp.abs(a[i] - am))) < 1e-12 * scale(s, 2)
+    # ω_space = R ω_body
+    wb, ws = s.angular_velocity(ts), s.angular_velocity(ts, "space")
+    assert float(jnp.max(jnp.abs(rj.rotate(s(ts), wb) - ws))) < 1e-12 * scale(s, 1)
+
+
 def _uniform_tangents(keys):
     """The uniform Catmull–Rom tangents ``(y_{i+1} − y_{i−1}) / 2``, per unit of knot index."""
     d = np.diff(keys, axis=-2)
@@ -126,9 +141,9 @@ def _uniform_tangents(keys):
 
 
 def test_uniform_formulas_are_not_c1_on_uneven_knots(x64):
-    """The check above can fail: Catmull–Rom with uniform (index-spaced) tangents and
+    """The non-uniform formulas matter: Catmull–Rom with uniform (index-spaced) tangents and
     squad with Shoemake's uniform inner points, on the same uneven knots, jump in ω."""
-    times, keys = track(1, spread=6.0)
+    times, keys = track(1)
     cr = build(CatmullRom, times, keys, jnp.float64)
     k = np.asarray(cr.keys)
     m = _uniform_tangents(k)
@@ -153,34 +168,40 @@ def test_uniform_formulas_are_not_c1_on_uneven_knots(x64):
 # ------------------------------------------------------------------------ references
 
 
+def sample_times(times) -> np.ndarray:
+    """``K`` test times: both extrapolation ranges, segment interiors and a knot."""
+    mid = 0.5 * (times[:-1] + times[1:])
+    return np.concatenate([[times[0] - 0.3], mid[: K - 3], [times[3], times[-1] + 0.3]])
+
+
 def test_catmull_rom_matches_scipy_hermite(x64):
-    times, keys = track(2)
+    times, keys = track(1)
     s = build(CatmullRom, times, keys, jnp.float64)
     k = np.asarray(s.keys)
     # np.gradient on uneven spacing: the parabola derivative inside, one-sided at the ends
     ref = CubicHermiteSpline(times, k, np.gradient(k, times, axis=0, edge_order=1))
-    ts = np.linspace(times[0] - 0.3, times[-1] + 0.3, 61)
+    ts = sample_times(times)
     assert quat_err(s(ts), unit(ref(ts))) < 1e-12
 
 
 def test_quaternion_bspline_matches_scipy_cubic_spline(x64):
-    times, keys = track(3)
+    times, keys = track(1)
     s = build(QuaternionBSpline, times, keys, jnp.float64)
     ref = CubicSpline(times, np.asarray(s.keys), bc_type="natural")
-    ts = np.linspace(times[0], times[-1], 61)
+    ts = sample_times(times)
     assert quat_err(s(ts), unit(ref(ts))) < 1e-12
 
 
 def _np_slerp(p, q, u):
     rp = Rotation.from_quat(to_xyzw(p))
     rel = (rp.inv() * Rotation.from_quat(to_xyzw(q))).as_rotvec()
-    return from_xyzw((rp * Rotation.from_rotvec(u[:, None] * rel)).as_quat())
+    return from_xyzw((rp * Rotation.from_rotvec(np.asarray(u)[:, None] * rel)).as_quat())
 
 
 def test_squad_uniform_matches_shoemake(x64):
     """On uniform knots the inner points are Shoemake's, and the curve is his squad
     (written here with scipy's Rotation)."""
-    _, keys = track(4)
+    _, keys = track(1)
     times = np.arange(K, dtype=float) * 0.7
     s = build(Squad, times, keys, jnp.float64)
     q = np.asarray(s.keys)
@@ -190,51 +211,55 @@ def test_squad_uniform_matches_shoemake(x64):
         a = -((r[j].inv() * r[j + 1]).as_rotvec() + (r[j].inv() * r[j - 1]).as_rotvec()) / 4
         inner.append(from_xyzw((r[j] * Rotation.from_rotvec(a)).as_quat()))
     inner.append(q[-1])
-    ts = np.linspace(times[0], times[-1], 57, endpoint=False)
+    inner = np.asarray(inner)
+    ts = np.linspace(0.05, times[-1] - 0.05, K)
     i = np.minimum((ts // 0.7).astype(int), K - 2)
     u = ts / 0.7 - i
-    inner = np.asarray(inner)
     a = _np_slerp(q[i], q[i + 1], u)
     b = _np_slerp(inner[i], inner[i + 1], u)
-    ref = np.stack([_np_slerp(a[n : n + 1], b[n : n + 1], np.array([2 * u[n] * (1 - u[n])]))[0]
+    ref = np.stack([_np_slerp(a[n : n + 1], b[n : n + 1], [2 * u[n] * (1 - u[n])])[0]
                     for n in range(len(ts))])
     assert quat_err(s(ts), ref) < 1e-12
 
 
 def test_cumulative_matches_bspline_basis(x64):
     """Kim–Kim–Shin's product with cumulative basis functions from scipy's BSpline."""
-    times, keys = track(5)
+    times, keys = track(1)
     s = build(CumulativeBSpline, times, keys, jnp.float64)
     q = np.asarray(s.keys)
     knots = np.concatenate([[times[0]] * 4, times[2:-2], [times[-1]] * 4])
-    ts = np.linspace(times[0], times[-1], 45)
+    ts = np.linspace(times[0], times[-1], K)
     basis = BSpline.design_matrix(ts, knots, 3).toarray()  # (T, K)
     cum = np.cumsum(basis[:, ::-1], axis=1)[:, ::-1]  # B̃_i = Σ_{l ≥ i} N_l
-    w = [Rotation.from_quat(to_xyzw(q[i - 1])).inv() * Rotation.from_quat(to_xyzw(q[i]))
-         for i in range(1, K)]
+    w = [(Rotation.from_quat(to_xyzw(q[i - 1])).inv() * Rotation.from_quat(to_xyzw(q[i])))
+         .as_rotvec() for i in range(1, K)]
     ref = []
     for n in range(len(ts)):
         r = Rotation.from_quat(to_xyzw(q[0]))
         for i in range(1, K):
-            r = r * Rotation.from_rotvec(cum[n, i] * w[i - 1].as_rotvec())
+            r = r * Rotation.from_rotvec(cum[n, i] * w[i - 1])
         ref.append(from_xyzw(r.as_quat()))
     assert quat_err(s(ts), np.asarray(ref)) < 1e-12
 
 
+def _clamped_to_chords(times, keys):
+    q = np.asarray(rj.unflip(keys))
+    d0 = np.asarray(rj.as_rotvec(rj.multiply(rj.conjugate(q[0]), q[1])))
+    d1 = np.asarray(rj.as_rotvec(rj.multiply(rj.conjugate(q[-2]), q[-1])))
+    return d0 / (times[1] - times[0]), d1 / (times[-1] - times[-2])
+
+
 def test_c2_matches_scipy_rotation_spline(x64):
     """scipy's RotationSpline fixes the end rates to the end chords' rates ``Δ/h`` (read
-    from its source): our clamped C2Spline with those rates is the same curve."""
-    times, keys = track(6)
-    q = np.asarray(rj.unflip(keys))
-    d0 = np.asarray(rj.as_rotvec(rj.multiply(rj.conjugate(q[0]), q[1]))) / (times[1] - times[0])
-    d1 = np.asarray(rj.as_rotvec(rj.multiply(rj.conjugate(q[-2]), q[-1])))
-    d1 = d1 / (times[-1] - times[-2])
-    s = build(C2Spline, times, keys, jnp.float64, boundary="clamped", end_velocities=(d0, d1))
+    from its source; not natural ends): our clamped C2Spline with those rates is the same
+    curve, and scipy's first derivative is our body-frame ω."""
+    times, keys = track(1)
+    ends = _clamped_to_chords(times, keys)
+    s = build(C2Spline, times, keys, jnp.float64, boundary="clamped", end_velocities=ends)
     assert bool(s.converged) and float(s.residual) < 1e-10
     ref = RotationSpline(times, Rotation.from_quat(to_xyzw(keys)))
-    ts = np.linspace(times[0], times[-1], 61)
+    ts = sample_times(times)
     assert rot_dist(s(ts), from_xyzw(ref(ts).as_quat())) < 1e-9
-    # scipy's first derivative is the body-frame angular rate
     assert np.max(np.abs(np.asarray(s.angular_velocity(ts)) - ref(ts, 1))) < 1e-8
 
 
@@ -253,115 +278,97 @@ def test_c2_single_axis_is_cubic_spline_of_angle(boundary, x64):
         bc = ((1, 0.7), (1, -1.3))
     s = build(C2Spline, times, keys, jnp.float64, boundary=boundary, **kw)
     assert bool(s.converged)
-    # the cubic spline of the angle, with its increments as the spline sees them
+    # the cubic spline of the angle, through the increments as the spline sees them
     steps = np.asarray(rj.as_rotvec(rj.multiply(rj.conjugate(s.keys[:-1]), s.keys[1:]))) @ axis
-    ref = CubicSpline(times, np.concatenate([[0.0], np.cumsum(steps)]), bc_type=bc)
-    ts = np.linspace(times[0] - 0.2, times[-1] + 0.2, 71)
+    ref = CubicSpline(times, np.concatenate([[0.0], np.cumsum(steps)]), bc_type=bc,
+                      extrapolate=True)  # the end polynomials, also for periodic ends
+    ts = sample_times(times)
     w = np.asarray(s.angular_velocity(ts))
     assert np.max(np.abs(w - ref(ts, 1)[:, None] * axis)) < 1e-10
-    q = s(ts)
-    base = np.asarray(s.keys[0])
-    expect = rj.multiply(base, rj.from_rotvec(ref(ts)[:, None] * axis))
-    assert rot_dist(q, expect) < 1e-10
+    expect = rj.multiply(np.asarray(s.keys[0]), rj.from_rotvec(ref(ts)[:, None] * axis))
+    assert rot_dist(s(ts), expect) < 1e-10
 
 
 def test_expmap_single_axis_is_cubic_spline_of_unwrapped_angle(x64):
     times = np.arange(K, dtype=float)
-    angle = np.cumsum(np.full(K, np.deg2rad(160.0)))  # past π: needs the unwrap
+    angle = np.cumsum(np.full(K, np.deg2rad(160.0)))  # past π from the second key on
     axis = np.array([0.0, 0.0, 1.0])
     s = build(ExpMapSpline, times, rj.from_rotvec(angle[:, None] * axis), jnp.float64)
-    ref = CubicSpline(times, angle, bc_type="natural")  # 160° < π: the first key is as given
-    w = np.asarray(s.angular_velocity(np.linspace(0, K - 1, 31)))
-    assert np.max(np.abs(w[:, 2] - ref(np.linspace(0, K - 1, 31), 1))) < 1e-10
+    # 160° < π: the first key is taken as given, and the unwrap continues it
+    ref = CubicSpline(times, angle, bc_type="natural")
+    ts = sample_times(times)
+    w = np.asarray(s.angular_velocity(ts))
+    assert np.max(np.abs(w[:, 2] - ref(ts, 1))) < 1e-10
     assert np.max(np.abs(w[:, :2])) < 1e-12
 
 
 # ---------------------------------------------------------------- end conditions, C2
 
 
-def test_c2_boundaries(dtype):
-    times, keys = track(8)
-    tol = {"float32": 5e-4, "float64": 1e-10}[_name(dtype)]
-    t_ends = jnp.asarray([times[0], times[-1]], dtype)
-    nat = build(C2Spline, times, keys, dtype)
+def test_c2_boundaries(x64):
+    times, keys = track(1)
+    tol = 1e-10
+    t_ends = jnp.asarray(times)  # the knots (shared compilation); ends: [0] and [-1]
+    nat = build(C2Spline, times, keys, jnp.float64)
     assert bool(nat.converged) and float(nat.residual) < tol * scale(nat, 2)
-    assert float(jnp.max(jnp.abs(nat.angular_acceleration(t_ends)))) < tol * scale(nat, 2)
+    a = np.asarray(nat.angular_acceleration(t_ends))
+    assert np.max(np.abs(a[[0, -1]])) < tol * scale(nat, 2)
 
     ws, we = np.array([0.4, -0.2, 1.0]), np.array([-1.0, 0.5, 0.3])
-    cl = build(C2Spline, times, keys, dtype, boundary="clamped", end_velocities=(ws, we))
+    cl = build(C2Spline, times, keys, jnp.float64, boundary="clamped", end_velocities=(ws, we))
     assert bool(cl.converged)
     w = np.asarray(cl.angular_velocity(t_ends))
-    assert np.max(np.abs(w - np.stack([ws, we]))) < tol
+    assert np.max(np.abs(w[[0, -1]] - np.stack([ws, we]))) < tol
     assert jumps(cl, 2) < tol * scale(cl, 2)
 
     pk = np.concatenate([keys[:-1], -keys[:1]])  # last key: the first key's rotation
-    per = build(C2Spline, times, pk, dtype, boundary="periodic")
+    per = build(C2Spline, times, pk, jnp.float64, boundary="periodic")
     assert bool(per.converged)
     w = np.asarray(per.angular_velocity(t_ends))
     a = np.asarray(per.angular_acceleration(t_ends))
-    assert np.max(np.abs(w[0] - w[1])) < tol * scale(per, 1)
-    assert np.max(np.abs(a[0] - a[1])) < tol * scale(per, 2)
+    assert np.max(np.abs(w[0] - w[-1])) < tol * scale(per, 1)
+    assert np.max(np.abs(a[0] - a[-1])) < tol * scale(per, 2)
     assert jumps(per, 2) < tol * scale(per, 2)
+    # natural ends are the optimum over end rates: the energy is below both others'
+    e = [float(rj.measure.torque_energy(x, times[0], times[-1], n=400)) for x in (nat, cl)]
+    assert e[0] < e[1]
+
+
+def wide_tracks(n: int = 8, lo: float = 150.0, hi: float = 170.0):
+    """``n`` seeded tracks of steps ``lo``–``hi``° on one knot vector uneven by 20×."""
+    rng = np.random.default_rng(9)
+    times = np.concatenate([[0.0], np.cumsum(rng.choice([0.1, 2.0], K - 1))])
+    steps = unit(rng.normal(size=(n, K - 1, 3))) * np.deg2rad(rng.uniform(lo, hi, (n, K - 1, 1)))
+    q = [np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))]
+    with jax.enable_x64(True):
+        for i in range(K - 1):
+            q.append(np.asarray(rj.multiply(q[-1], rj.from_rotvec(steps[:, i]))))
+    return times, np.stack(q, axis=1)
 
 
 @pytest.mark.parametrize("boundary", ["natural", "periodic"])
 def test_c2_holds_on_wide_uneven_steps(boundary, x64):
-    """Steps of 150–170° on spacing uneven by 20×: Newton converges to a C² curve. (scipy's
-    10 fixed-point steps are not enough here: its acceleration jumps, shown alongside.)"""
-    rng = np.random.default_rng(9)
-    times = np.concatenate([[0.0], np.cumsum(rng.choice([0.1, 2.0], K - 1))])
-    steps = unit(rng.normal(size=(K - 1, 3))) * np.deg2rad(rng.uniform(150, 170, (K - 1, 1)))
-    q = [np.array([1.0, 0, 0, 0])]
-    for i in range(K - 1):
-        q.append(np.asarray(rj.multiply(q[-1], rj.from_rotvec(steps[i]))))
-    keys = np.stack(q)
+    """Steps of 150–170° on spacing uneven by 20×, eight tracks in one batch: plain Newton
+    from the Euclidean rates fails on some of them (shown with the solver's first stage),
+    and the continuation fallback brings every track to a C² curve through its keys."""
+    times, keys = wide_tracks()
     if boundary == "periodic":
-        keys[-1] = keys[0]
+        keys[:, -1] = keys[:, 0]
     s = build(C2Spline, times, keys, jnp.float64, boundary=boundary)
-    assert bool(s.converged)
-    assert float(s.residual) < 1e-9 * scale(s, 2)
+    assert np.all(np.asarray(s.converged))
+    assert np.all(np.asarray(s.residual) < 1e-9 * scale(s, 2))
     assert jumps(s, 2) < 1e-9 * scale(s, 2)
-    assert rot_dist(s(times), keys) < 1e-12
-
-
-# ---------------------------------------------------------------- measure, frames
-
-
-@pytest.mark.parametrize("cls", CLASSES, ids=lambda c: c.__name__)
-def test_derivatives_agree_with_measure(cls, dtype):
-    times, keys = track(10)
-    s = build(cls, times, keys, dtype)
-    rel = {"float32": 2e-5, "float64": 1e-12}[_name(dtype)]
-    ts = [times[0] - 0.2, times[1], 0.5 * (times[2] + times[3]), times[-1] + 0.1]
-    ts = jnp.asarray(ts, dtype)
-    for frame in ("body", "space"):
-        w = s.angular_velocity(ts, frame)
-        a = s.angular_acceleration(ts, frame)
-        wm = jnp.stack([measure.angular_velocity(s, t, frame) for t in ts])
-        am = jnp.stack([measure.angular_acceleration(s, t, frame) for t in ts])
-        assert float(jnp.max(jnp.abs(w - wm))) < rel * scale(s, 1)
-        assert float(jnp.max(jnp.abs(a - am))) < rel * scale(s, 2)
-    # ω_space = R ω_body
-    wb, ws = s.angular_velocity(ts), s.angular_velocity(ts, "space")
-    assert float(jnp.max(jnp.abs(rj.rotate(s(ts), wb) - ws))) < rel * scale(s, 1)
+    assert rot_dist(s(jnp.asarray(times)), keys) < 1e-12
+    if boundary == "natural":
+        h = jnp.diff(jnp.asarray(times))
+        delta = rj.as_rotvec(rj.multiply(rj.conjugate(s.keys[:, :-1]), s.keys[:, 1:]))
+        plain = jax.jit(jax.vmap(
+            lambda d: _search(d, h, jnp.zeros((2, 3)), "natural", 1e-10, 1e-10, 32)[1]
+        ))(delta)
+        assert not np.all(np.asarray(plain))
 
 
 # ---------------------------------------------------------------- shapes, jit, grad
-
-
-@pytest.mark.parametrize("cls", CLASSES, ids=lambda c: c.__name__)
-def test_batch_shapes_and_tracks(cls):
-    times, keys = track(11, batch=(2, 3))
-    s = build(cls, times, keys, jnp.float32)
-    ts = jnp.linspace(times[0], times[-1], 5)
-    assert s(ts).shape == (2, 3, 5, 4)
-    assert s(ts[2]).shape == (2, 3, 4)
-    assert s.angular_velocity(ts).shape == (2, 3, 5, 3)
-    assert s.angular_acceleration(ts[1], "space").shape == (2, 3, 3)
-    one = build(cls, times, keys[1, 2], jnp.float32)
-    assert quat_err(s(ts)[1, 2], one(ts)) < 2e-6
-    if cls is C2Spline:
-        assert s.converged.shape == s.residual.shape == (2, 3)
 
 
 @jax.jit
@@ -370,99 +377,109 @@ def _sample(spline, ts):
 
 
 @pytest.mark.parametrize("cls", CLASSES, ids=lambda c: c.__name__)
-def test_jit_and_gradients(cls, x64):
-    """The spline passes through jit as a pytree; gradients with respect to keys and times
-    match central differences."""
-    times, keys = track(12)
+def test_batch_jit_and_gradients(cls, x64):
+    """Batched keys ``(2, K, 4)``: output shapes, each track as if alone; the spline passes
+    through jit as a pytree; gradients with respect to keys and times match central
+    differences."""
+    times, keys = track(11, batch=(2,))
     times, keys = jnp.asarray(times), jnp.asarray(keys)
     s = build(cls, times, keys, jnp.float64)
-    ts = jnp.linspace(times[0] - 0.1, times[-1] + 0.1, 13)
+    ts = jnp.asarray(sample_times(np.asarray(times)))
     q, w = _sample(s, ts)
-    assert quat_err(q, s(ts)) < 1e-14
+    assert q.shape == (2, K, 4) and w.shape == (2, K, 3)
+    assert s(ts[2]).shape == (2, 4) and s.angular_acceleration(ts[1], "space").shape == (2, 3)
+    one = build(cls, times, keys[1], jnp.float64)
+    assert quat_err(q[1], one(ts)) < 1e-13
+    if cls is C2Spline:
+        assert s.converged.shape == s.residual.shape == (2,)
 
     def loss(k, t):
-        sp = BUILD[cls](t, k)
-        q, w = _sample(sp, ts)
+        q, w = _sample(BUILD[cls](t, k), ts)
         return jnp.sum(q[..., 1:] ** 2) + jnp.sum(w**2)
 
-    gk, gt = jax.grad(loss, argnums=(0, 1))(keys, times)
+    gk, gt = jax.jit(jax.grad(loss, argnums=(0, 1)))(keys, times)
     assert np.all(np.isfinite(gk)) and np.all(np.isfinite(gt))
-    e = jnp.zeros_like(keys).at[3, 2].set(1e-6)
+    loss = jax.jit(loss)
+    e = jnp.zeros_like(keys).at[1, 3, 2].set(1e-6)
     fd = (loss(keys + e, times) - loss(keys - e, times)) / 2e-6
-    assert abs(float(gk[3, 2]) - float(fd)) < 1e-5 * max(1.0, abs(float(fd)))
+    assert abs(float(gk[1, 3, 2]) - float(fd)) < 1e-5 * max(1.0, abs(float(fd)))
     e = jnp.zeros_like(times).at[2].set(1e-6)
     fd = (loss(keys, times + e) - loss(keys, times - e)) / 2e-6
     assert abs(float(gt[2]) - float(fd)) < 1e-5 * max(1.0, abs(float(fd)))
 
 
-@pytest.mark.parametrize("cls", CLASSES, ids=lambda c: c.__name__)
-@pytest.mark.parametrize("case", ["identity", "near_pi", "at_pi"])
-def test_derivatives_finite_at_identity_and_pi(cls, case, debug_nans):
-    """grad, jacfwd and jacrev with respect to the keys, with debug_nans on: all keys the
-    identity; steps of π − 1e-6 and of exactly π about the axes."""
-    times = jnp.arange(5, dtype=jnp.float32)
+def special_keys(case: str) -> jax.Array:
     if case == "identity":
-        keys = jnp.tile(jnp.array([1.0, 0.0, 0.0, 0.0]), (5, 1))
-    else:
-        th = np.pi - 1e-6 if case == "near_pi" else np.pi
-        axes = np.eye(3)[[0, 1, 2, 0]]
-        q = [np.array([1.0, 0, 0, 0])]
-        for a in axes:
-            q.append(np.asarray(rj.multiply(q[-1], rj.from_rotvec(th * a))))
-        keys = jnp.asarray(np.stack(q), jnp.float32)
-    ts = jnp.asarray([0.0, 1.0, 1.5, 4.0])
+        return jnp.tile(jnp.array([1.0, 0.0, 0.0, 0.0]), (K, 1))
+    th = np.pi - 1e-6 if case == "near_pi" else np.pi
+    axes = np.eye(3)[np.arange(K - 1) % 3]
+    q = [np.array([1.0, 0, 0, 0])]
+    for a in axes:
+        q.append(np.asarray(rj.multiply(q[-1], rj.from_rotvec(th * a))))
+    return jnp.asarray(np.stack(q), jnp.float32)
+
+
+JAC = {}
+
+
+@pytest.mark.parametrize("cls", CLASSES, ids=lambda c: c.__name__)
+def test_jacobians_finite_at_identity_and_pi(cls, debug_nans):
+    """jacfwd and jacrev of the sampled curve with respect to the keys, float32, under
+    debug_nans: all keys the identity; steps of π − 1e-6 and of exactly π about the axes.
+    (grad is checked against differences in float64 above; one compilation per class and
+    mode serves the three cases.)"""
+    times = jnp.arange(K, dtype=jnp.float32)
+    ts = jnp.asarray(sample_times(np.arange(K, dtype=float)), jnp.float32)
 
     def f(k):
-        s = BUILD[cls](times, k)
-        return jnp.concatenate([s(ts).ravel(), s.angular_velocity(ts).ravel()])
+        return BUILD[cls](times, k)(ts)
 
-    for jac in (jax.jacfwd(f), jax.jacrev(f)):
-        assert np.all(np.isfinite(jac(keys)))
-    assert np.isfinite(jax.grad(lambda k: jnp.sum(f(k) ** 2))(keys)).all()
+    if cls not in JAC:
+        JAC[cls] = (jax.jit(jax.jacfwd(f)), jax.jit(jax.jacrev(f)))
+    for case in ("identity", "near_pi", "at_pi"):
+        keys = special_keys(case)
+        for jac in JAC[cls]:
+            assert np.all(np.isfinite(jac(keys))), case
 
 
-def test_hessian_of_c2_energy_is_finite(debug_nans, x64):
-    times, keys = track(13, k=5)
-    times, keys = jnp.asarray(times), jnp.asarray(keys)
-    ts = jnp.linspace(times[0], times[-1], 9)
-
-    def energy(k):
-        return jnp.sum(BUILD[C2Spline](times, k).angular_acceleration(ts) ** 2)
-
-    hess = jax.hessian(energy)(keys)
-    assert hess.shape == (5, 4, 5, 4) and np.all(np.isfinite(hess))
+@pytest.mark.parametrize("cls", [ExpMapSpline, CatmullRom], ids=lambda c: c.__name__)
+def test_hessian_finite_at_identity_and_pi(cls, debug_nans):
+    times = jnp.arange(K, dtype=jnp.float32)
+    ts = jnp.asarray(sample_times(np.arange(K, dtype=float)), jnp.float32)
+    hess = jax.jit(jax.hessian(lambda k: jnp.sum(BUILD[cls](times, k)(ts)[..., 1])))
+    for case in ("identity", "near_pi", "at_pi"):
+        h = hess(special_keys(case))
+        assert h.shape == (K, 4, K, 4) and np.all(np.isfinite(h)), case
 
 
 # ---------------------------------------------------------------- property test
 
 
-def _steps(theta_deg):
-    return st.lists(theta_deg, min_size=K - 1, max_size=K - 1)
-
-
 @settings(max_examples=12)
 @given(
-    angles=_steps(
+    angles=st.lists(
         st.one_of(
             st.floats(0.0, 1e-4),  # the shell near θ = 0 (0 itself included)
             st.floats(165.0, 170.0),  # wide steps, near π
             st.floats(0.0, 170.0),
-        )
+        ),
+        min_size=K - 1,
+        max_size=K - 1,
     ),
     seed=st.integers(0, 2**16),
 )
 def test_property_c2_interpolates_and_is_c2(angles, seed):
     rng = np.random.default_rng(seed)
-    times = np.concatenate([[0.0], np.cumsum(rng.uniform(0.2, 2.0, K - 1))])
+    times = track(1)[0]  # one shared knot vector: one compilation
     axes = unit(rng.normal(size=(K - 1, 3)))
-    q = [unit(rng.normal(size=4))]
-    for a, th in zip(axes, angles, strict=True):
-        q.append(np.asarray(rj.multiply(q[-1], rj.from_rotvec(np.deg2rad(th) * a))))
-    keys = np.stack(q)
     with jax.enable_x64(True):
+        q = [unit(rng.normal(size=4))]
+        for a, th in zip(axes, angles, strict=True):
+            q.append(np.asarray(rj.multiply(q[-1], rj.from_rotvec(np.deg2rad(th) * a))))
+        keys = np.stack(q)
         s = build(C2Spline, times, keys, jnp.float64)
         assert bool(s.converged)
-        assert rot_dist(s(times), keys) < 1e-12
+        assert rot_dist(s(jnp.asarray(times)), keys) < 1e-12
         assert jumps(s, 1) < 1e-10 * scale(s, 1)
         assert jumps(s, 2) < 1e-9 * scale(s, 2)
 

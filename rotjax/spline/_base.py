@@ -43,7 +43,9 @@ def check_knots(
     """Validate and promote ``times (K,)`` and ``keys (..., K, last)``.
 
     Shapes are checked always (they are static); on concrete values, also that the
-    times are finite and strictly increasing and that the keys are finite. Raises
+    times are finite and strictly increasing and that the keys are finite. The keys come
+    back normalized (a zero key becomes the identity), so that every spline's output is
+    unit whatever the keys' rounding. Raises
     ValueError naming the argument, what it got and what was expected.
     """
     times = as_float_array(times, "times")
@@ -73,7 +75,7 @@ def check_knots(
     if _is_concrete(keys) and not bool(jnp.all(jnp.isfinite(keys))):
         raise ValueError("keys: expected finite values, got NaN or inf")
     times, keys = promote(times, keys)
-    return times, keys
+    return times, _normalize(keys)
 
 
 def check_boundary(boundary: object, allowed: tuple[str, ...]) -> str:

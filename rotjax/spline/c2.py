@@ -128,51 +128,64 @@ class NewtonArmijo(optx.AbstractGaussNewton):
 STAGES = (0.25, 0.5, 0.75, 1.0)
 
 
-def _solve_one(delta, h, ends, boundary, rtol, atol, max_steps, stages=(1.0,)):
-    """Knot rates of one track by Newton's method, each step a block-banded LU of the
-    Jacobian (:class:`rotjax._banded.BlockBanded`), from the Euclidean spline's rates:
-    plain ``optimistix.Newton`` for ``stages=(1.0,)``, else :class:`NewtonArmijo` through
-    the continuation ``stages``. Implicit differentiation through the final root only.
-    Returns ``(w (K, 3), ok, residual, steps)``."""
+def _problem(delta, h, ends, boundary):
+    """``(fn, args, linear solver, start, unfold)`` of one track's equations."""
+    args = (delta, h, ends, boundary)
     if boundary == "periodic":
         order = _fold(delta.shape[0])
         w0 = slopes(h, delta, "periodic")[:-1][order]
-        fn, linear = _periodic_residual, BlockBanded(bandwidth=2)
-    else:
-        w0 = slopes(h, delta, boundary, ends[0], ends[1])
-        fn, linear = _residual, BlockBanded(bandwidth=1)
+
+        def unfold(y):
+            y = jnp.zeros_like(y).at[order].set(y)
+            return jnp.concatenate([y, y[:1]], axis=0)
+
+        return _periodic_residual, args, BlockBanded(bandwidth=2), w0, unfold
+    w0 = slopes(h, delta, boundary, ends[0], ends[1])
+    return _residual, args, BlockBanded(bandwidth=1), w0, lambda y: y
+
+
+def _search(delta, h, ends, boundary, rtol, atol, max_steps, stages=(1.0,)):
+    """Find the rates of one track (no derivatives: the caller's inputs are stopped).
+    ``stages=(1.0,)``: plain ``optimistix.Newton`` from the Euclidean rates; otherwise
+    :class:`NewtonArmijo` through the continuation ``stages``. Returns the unknowns in
+    the problem's own order and whether the search converged."""
+    fn, args, linear, w0, _ = _problem(delta, h, ends, boundary)
     if len(stages) == 1:
         solver = optx.Newton(rtol=rtol, atol=atol, linear_solver=linear)
-        y = w0
-        steps = 0
-    else:
-        solver = NewtonArmijo(rtol=rtol, atol=atol, linear_solver=linear)
-        stop = jax.lax.stop_gradient
-        ratios = jnp.asarray(stages, delta.dtype)
+        sol = optx.root_find(fn, solver, w0, args, max_steps=max_steps, throw=False)
+        ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(sol.value))
+        return jnp.where(ok, sol.value, w0), ok
+    solver = NewtonArmijo(rtol=rtol, atol=atol, linear_solver=linear)
+    ratios = jnp.asarray(stages, delta.dtype)
 
-        def stage(i, carry):  # one traced root find for all the inner stages
-            y, steps = carry
-            s = ratios[i]
-            args = (stop(delta) * s, stop(h), stop(ends) * s, boundary)
-            sol = optx.root_find(fn, solver, y, args, max_steps=max_steps, throw=False)
-            y = jnp.where(jnp.all(jnp.isfinite(sol.value)), sol.value, y)
-            return y * (ratios[i + 1] / s), steps + sol.stats["num_steps"]
-
-        y, steps = jax.lax.fori_loop(
-            0, len(stages) - 1, stage, (ratios[0] * stop(w0), jnp.asarray(0))
+    def stage(i, carry):  # one traced root find for every stage
+        y, _ = carry
+        s = ratios[i]
+        sol = optx.root_find(
+            fn, solver, y, (delta * s, h, ends * s, boundary), max_steps=max_steps, throw=False
         )
-    args = (delta, h, ends, boundary)
+        ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(sol.value))
+        y = jnp.where(jnp.all(jnp.isfinite(sol.value)), sol.value, y)
+        nxt = ratios[jnp.minimum(i + 1, len(stages) - 1)]
+        return y * (nxt / s), ok
+
+    return jax.lax.fori_loop(0, len(stages), stage, (ratios[0] * w0, jnp.asarray(False)))
+
+
+def _polish(y, delta, h, ends, boundary, rtol, atol, max_steps):
+    """Newton from the found rates (at most a step or two), carrying the implicit
+    adjoint: the derivatives of the root with respect to ``Δ``, ``h`` and the end rates,
+    whichever path found it. Returns ``(w (K, 3), ok, residual, steps)``."""
+    fn, args, linear, w0, unfold = _problem(delta, h, ends, boundary)
+    solver = optx.Newton(rtol=rtol, atol=atol, linear_solver=linear)
     sol = optx.root_find(
         fn, solver, y, args, max_steps=max_steps, adjoint=optx.ImplicitAdjoint(), throw=False
     )
     finite = jnp.all(jnp.isfinite(sol.value))
-    y = jnp.where(finite, sol.value, w0)
+    y = jnp.where(finite, sol.value, y)
     res = jnp.max(jnp.abs(fn(y, args)))
-    if boundary == "periodic":
-        y = jnp.zeros_like(y).at[order].set(y)
-        y = jnp.concatenate([y, y[:1]], axis=0)
     ok = finite & (sol.result == optx.RESULTS.successful)
-    return y, ok, res, steps + sol.stats["num_steps"]
+    return unfold(y), ok, res, sol.stats["num_steps"]
 
 
 def _tolerances(dtype) -> tuple[float, float]:
@@ -199,7 +212,10 @@ class C2Spline(AbstractSpline):
       acceleration is continuous across the wrap.
 
     The equations are solved by Newton's method (``optimistix.root_find`` with
-    ``optimistix.Newton``), not by a fixed number of fixed-point steps. Equation ``i``
+    ``optimistix.Newton``), not by a fixed number of fixed-point steps: first plain Newton
+    from the start below; where a track fails, continuation with a line search (the
+    comment at ``STAGES``); then one Newton polish from the root found, which carries the
+    implicit derivatives. Equation ``i``
     involves the rates of knots ``i − 1, i, i + 1`` only, so each Newton step materializes
     the block-tridiagonal Jacobian with 9 Jacobian-vector products and solves it by block
     LU in ``O(K)`` (:mod:`rotjax._banded`; periodic ends: the cyclic system in the folded
@@ -229,7 +245,6 @@ class C2Spline(AbstractSpline):
     coeffs: Array
     converged: Array
     residual: Array
-    num_steps: Array
     boundary: str = eqx.field(static=True)
 
     def __init__(
@@ -282,23 +297,24 @@ class C2Spline(AbstractSpline):
         rtol, atol = _tolerances(keys.dtype)
         flat_d = delta.reshape((-1, k - 1, 3))
         flat_e = ends.reshape((-1, 2, 3))
-        def solve(stages):
-            return jax.vmap(
-                lambda d, e: _solve_one(d, h, e, boundary, rtol, atol, max_steps, stages)
-            )(flat_d, flat_e)
+        stop = jax.lax.stop_gradient
+        sd, se, sh = stop(flat_d), stop(flat_e), stop(h)
 
-        first = solve((1.0,))
+        def search(stages):
+            return jax.vmap(
+                lambda d, e: _search(d, sh, e, boundary, rtol, atol, max_steps, stages)
+            )(sd, se)
+
+        first, ok = search((1.0,))
 
         def fallback(_):
-            again = solve(STAGES)
-            keep = first[1]
-            return jax.tree.map(
-                lambda a, b: jnp.where(keep.reshape(keep.shape + (1,) * (a.ndim - 1)), a, b),
-                first,
-                again,
-            )
+            again, _ = search(STAGES)
+            return jnp.where(ok[:, None, None], first, again)
 
-        w, ok, res, steps = jax.lax.cond(jnp.all(first[1]), lambda _: first, fallback, None)
+        found = jax.lax.cond(jnp.all(ok), lambda _: first, fallback, None)
+        w, ok, res, _ = jax.vmap(
+            lambda y, d, e: _polish(y, d, h, e, boundary, rtol, atol, max_steps)
+        )(found, flat_d, flat_e)
         w = w.reshape(batch + (k, 3))
         a1, a2, a3, _ = _segments(w, delta, h)
         hh = h[:, None]
@@ -310,7 +326,6 @@ class C2Spline(AbstractSpline):
         self.coeffs = jnp.stack([jnp.zeros_like(a1), hh * a1, hh**2 * a2, hh**3 * a3], axis=-2)
         self.residual = res.reshape(batch)
         self.converged = (ok & jnp.isfinite(res)).reshape(batch)
-        self.num_steps = steps.reshape(batch)
         self.boundary = boundary
 
     def _segment(self, idx: Array, t: Array) -> Array:
