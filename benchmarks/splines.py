@@ -75,12 +75,13 @@ def make_data(tracks: int, keys: int, times: int, seed: int = 0):
     rng = np.random.default_rng(seed)
     t = np.concatenate([[0.0], np.cumsum(rng.uniform(0.5, 1.5, keys - 1))])
     steps = 0.5 * rng.standard_normal((tracks, keys, 3))
-    q0 = np.asarray(rj.random(jax.random.key(seed), (tracks, 1), jnp.float64))
+    q0 = rng.normal(size=(tracks, 4))
     # keys: q_0 ⊗ exp(s_1) ⊗ … ⊗ exp(s_i), composed in float64
-    q = [q0[:, 0]]
-    inc = np.asarray(rj.from_rotvec(steps), np.float64)
-    for i in range(1, keys):
-        q.append(np.asarray(rj.multiply(q[-1], inc[:, i])))
+    with jax.enable_x64(True):
+        q = [q0 / np.linalg.norm(q0, axis=-1, keepdims=True)]
+        inc = np.asarray(rj.from_rotvec(steps))
+        for i in range(1, keys):
+            q.append(np.asarray(rj.multiply(q[-1], inc[:, i])))
     q = np.stack(q, axis=1)
     ts = np.sort(rng.uniform(t[0], t[-1], times))
     return t, q, ts
