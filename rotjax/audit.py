@@ -40,7 +40,7 @@ from rotjax import measure
 from rotjax.blend import blend_log, blend_nlerp
 from rotjax.conversions import _exp, _log
 from rotjax.interpolate import expmap_lerp, log_lerp, nlerp, nlerp_retime, onlerp, slerp
-from rotjax.quaternion import multiply
+from rotjax.quaternion import _mul, multiply
 
 __all__ = ["audit", "AuditResult", "METHODS", "PAIRS", "format_markdown"]
 
@@ -175,6 +175,7 @@ class AuditResult:
     pairs: list[str]
     tolerances: dict[str, float]
     seconds: float
+    splines: list[dict[str, Any]] = dataclasses.field(default_factory=list)
 
     def to_json(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -187,6 +188,66 @@ def _measure_method(m: Method, q0: jax.Array, q1: jax.Array, ts: jax.Array):
     dev = measure.geodesic_deviation(curve, 0.0, 1.0, n=PATH_INTERVALS)
     sp = measure.speed_profile(curve, ts)  # (P, T)
     return dev.max_angle, dev.length_ratio, sp
+
+
+SPLINE_TRACKS = (("small steps", 10.0, 30.0), ("medium steps", 30.0, 90.0),
+                 ("wide steps", 90.0, 160.0))
+SPLINE_KEYS = 6
+SPLINE_SAMPLES = 32  # samples per segment of the torque-minimal reference
+SPLINE_QUADRATURE = 1024  # Simpson intervals for ∫|ω̇|² dt
+
+
+def _spline_tracks() -> tuple[np.ndarray, np.ndarray]:
+    """One seeded track of :data:`SPLINE_KEYS` keys per entry of :data:`SPLINE_TRACKS`, on
+    shared uneven times (float64; call inside x64)."""
+    rng = np.random.default_rng(SEED + 1)
+    times = np.concatenate([[0.0], np.cumsum(rng.uniform(0.5, 1.5, SPLINE_KEYS - 1))])
+    tracks = []
+    for _, lo, hi in SPLINE_TRACKS:
+        axes = rng.normal(size=(SPLINE_KEYS - 1, 3))
+        axes /= np.linalg.norm(axes, axis=-1, keepdims=True)
+        steps = np.deg2rad(rng.uniform(lo, hi, (SPLINE_KEYS - 1, 1))) * axes
+        q = [np.array([1.0, 0.0, 0.0, 0.0])]
+        for st in steps:
+            q.append(np.asarray(_mul(jnp.asarray(q[-1]), _exp(jnp.asarray(st)))))
+        tracks.append(np.stack(q))
+    return times, np.stack(tracks)
+
+
+def _audit_splines(progress: Callable[[str], None] | None) -> list[dict[str, Any]]:
+    """Every spline class's ``∫|ω̇|² dt`` over the torque-minimal reference's, and the
+    variation of its angular speed (coefficient of variation of ``|ω|`` over the span),
+    per track of :func:`_spline_tracks` (inside x64)."""
+    from rotjax import spline as sp
+    from rotjax.torque_minimal import torque_minimal_spline
+
+    times, keys = _spline_tracks()
+    t0, t1 = float(times[0]), float(times[-1])
+    ts = jnp.linspace(t0, t1, 257)
+    if progress:
+        progress("splines: torque-minimal reference")
+    ref = torque_minimal_spline(times, keys, SPLINE_SAMPLES)
+    e_ref = np.asarray(measure.torque_energy(ref, t0, t1, n=SPLINE_QUADRATURE))
+    rows = []
+    classes = [sp.CatmullRom, sp.QuaternionBSpline, sp.Squad, sp.ExpMapSpline,
+               sp.CumulativeBSpline, sp.C2Spline]
+    for cls in [*classes, None]:
+        name = "torque-minimal (reference)" if cls is None else cls.__name__
+        if progress:
+            progress(f"splines: {name}")
+        s = ref if cls is None else cls(times, keys)
+        e = np.asarray(measure.torque_energy(s, t0, t1, n=SPLINE_QUADRATURE))
+        speed = np.linalg.norm(np.asarray(s.angular_velocity(ts)), axis=-1)
+        cv = speed.std(axis=-1) / speed.mean(axis=-1)
+        rows.append({
+            "spline": name,
+            "energy_ratio_per_track": (e / e_ref).tolist(),
+            "speed_cv_per_track": cv.tolist(),
+            "energy_ratio_max": float(np.max(e / e_ref)),
+            "speed_cv_max": float(np.max(cv)),
+            "reference_converged": np.asarray(ref.converged).tolist(),
+        })
+    return rows
 
 
 def audit(progress: Callable[[str], None] | None = None) -> AuditResult:
@@ -253,8 +314,10 @@ def audit(progress: Callable[[str], None] | None = None) -> AuditResult:
                     },
                 }
             )
+        splines = _audit_splines(progress)
     return AuditResult(
         rows=rows,
+        splines=splines,
         pairs=list(PAIRS),
         tolerances={
             "path": PATH_TOL,
@@ -305,6 +368,23 @@ def format_markdown(result: AuditResult) -> str:
             + f" ({r['blend_form']}) |"
         )
     lines += ["", "Pairs: " + "; ".join(result.pairs) + "."]
+    if result.splines:
+        labels = [t[0] for t in SPLINE_TRACKS]
+        lines += [
+            "",
+            f"Splines (float64; {len(labels)} tracks of {SPLINE_KEYS} keys at uneven times: "
+            + ", ".join(f"{a} ({lo:g}–{hi:g}°)" for a, lo, hi in SPLINE_TRACKS)
+            + f"): ∫|ω̇|² dt over the torque-minimal reference's ({SPLINE_SAMPLES} samples a "
+            "segment; the cumulative B-spline approximates, so it can fall below 1), and the "
+            "angular speed's coefficient of variation",
+            "",
+            "| spline | " + " | ".join(f"energy ratio, {a}" for a in labels)
+            + " | speed CV (worst) |",
+            "| --- | " + " | ".join("---" for _ in labels) + " | --- |",
+        ]
+        for r in result.splines:
+            cells = " | ".join(f"{x:.3f}" for x in r["energy_ratio_per_track"])
+            lines.append(f"| {r['spline']} | {cells} | {r['speed_cv_max']:.2f} |")
     return "\n".join(lines)
 
 

@@ -163,10 +163,11 @@ def _solve(times, keys, m, boundary, ends, max_steps):
         lambda b, e: _solve_one(b, tau, e, free, boundary, max_steps)
     )(flat_base, flat_ends)
     samples = samples.reshape(base.shape)
+    # dense samples: steps of h/m, where plain Newton converges (no fallback compiled)
     if boundary == "natural":
-        curve = C2Spline(st, samples)
+        curve = C2Spline(st, samples, robust=False)
     else:
-        curve = C2Spline(st, samples, boundary="clamped",
+        curve = C2Spline(st, samples, boundary="clamped", robust=False,
                          end_velocities=(ends[..., 0, :], ends[..., 1, :]))
     return TorqueMinimalSpline(
         times=times,

@@ -227,7 +227,9 @@ class C2Spline(AbstractSpline):
     root by implicit differentiation.
 
     ``C2Spline(times (K,), keys (..., K, 4), boundary="natural", end_velocities=None,
-    max_steps=32)``, ``K >= 2``. Each track is solved on its own (``vmap``); the results
+    max_steps=32, robust=True)``, ``K >= 2``; ``robust=False`` skips the continuation
+    fallback (half the compile time; for keys known to be close, such as dense samples).
+    Each track is solved on its own (``vmap``); the results
 
     * ``rates (..., K, 3)``: the knot rates ``w_i`` (body angular velocity at the knots);
     * ``converged (...)``: bool, Newton's own test passed and the residual is finite;
@@ -254,6 +256,7 @@ class C2Spline(AbstractSpline):
         boundary: str = "natural",
         end_velocities: tuple[ArrayLike, ArrayLike] | None = None,
         max_steps: int = 32,
+        robust: bool = True,
     ):
         boundary = check_boundary(boundary, BOUNDARIES)
         times, keys = check_knots(times, keys)
@@ -311,7 +314,7 @@ class C2Spline(AbstractSpline):
             again, _ = search(STAGES)
             return jnp.where(ok[:, None, None], first, again)
 
-        found = jax.lax.cond(jnp.all(ok), lambda _: first, fallback, None)
+        found = jax.lax.cond(jnp.all(ok), lambda _: first, fallback, None) if robust else first
         w, ok, res, _ = jax.vmap(
             lambda y, d, e: _polish(y, d, h, e, boundary, rtol, atol, max_steps)
         )(found, flat_d, flat_e)
