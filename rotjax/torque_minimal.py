@@ -45,7 +45,7 @@ import lineax as lx
 import numpy as np
 import optimistix as optx
 
-from rotjax._arrays import Array, ArrayLike
+from rotjax._arrays import Array, ArrayLike, check_last
 from rotjax._banded import BlockBanded
 from rotjax.conversions import _exp, _log
 from rotjax.quaternion import _conj, _mul
@@ -216,10 +216,16 @@ def torque_minimal_spline(
                 "end_velocities: expected (w_start, w_end), each (..., 3), for "
                 f"boundary='clamped', got {end_velocities!r}"
             )
-        ends = jnp.stack(
-            [jnp.broadcast_to(jnp.asarray(v, keys.dtype), batch + (3,)) for v in end_velocities],
-            axis=-2,
-        )
+        vs = [check_last(v, 3, f"end_velocities[{i}]") for i, v in enumerate(end_velocities)]
+        for i, v in enumerate(vs):
+            try:
+                np.broadcast_to(np.empty(v.shape[:-1]), batch)
+            except ValueError:
+                raise ValueError(
+                    f"end_velocities[{i}]: expected shape (..., 3) broadcasting to the keys' "
+                    f"batch {batch}, got shape {v.shape}"
+                ) from None
+        ends = jnp.stack([jnp.broadcast_to(v, batch + (3,)) for v in vs], -2).astype(keys.dtype)
     else:
         if end_velocities is not None:
             raise ValueError(

@@ -97,3 +97,17 @@ def test_neighborhoods_decide_the_exp_map_path(run):
     none = rows["log_lerp none"]["per_pair"]["length_ratio"][k]
     short = rows["log_lerp shortest"]["per_pair"]["length_ratio"][k]
     assert none > 10 and abs(short - 1) < 1e-9
+
+
+def test_spline_section_against_the_reference(run):
+    """The spline section: every interpolating spline's energy is at least the
+    torque-minimal reference's (up to its discretization, 1 %), the reference converged
+    on every track, and the table is printed."""
+    code, text, _ = run
+    data, _ = _rows(run)
+    rows = {r["spline"]: r for r in data["splines"]}
+    assert "| C2Spline |" in text and "torque-minimal (reference)" in text
+    assert all(rows["torque-minimal (reference)"]["reference_converged"])
+    for name in ("CatmullRom", "QuaternionBSpline", "Squad", "ExpMapSpline", "C2Spline"):
+        assert min(rows[name]["energy_ratio_per_track"]) > 0.99, name
+    assert rows["torque-minimal (reference)"]["energy_ratio_max"] == 1.0
