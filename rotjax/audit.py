@@ -250,12 +250,13 @@ def _audit_splines(progress: Callable[[str], None] | None) -> list[dict[str, Any
     return rows
 
 
-def audit(progress: Callable[[str], None] | None = None) -> AuditResult:
+def audit(progress: Callable[[str], None] | None = None, splines: bool = True) -> AuditResult:
     """Measure the seed's three properties for every method of :data:`METHODS` on the
     pair suite (:data:`PAIRS`) and the blend sets; returns an :class:`AuditResult`.
 
     Runs in float64 (``jax.enable_x64`` inside this call only). ``progress``, if given,
-    is called with a short status string before each method.
+    is called with a short status string before each method. ``splines=False`` skips
+    the spline section (each spline against the torque-minimal reference).
     """
     start = time.perf_counter()
     with jax.enable_x64(True):
@@ -314,10 +315,10 @@ def audit(progress: Callable[[str], None] | None = None) -> AuditResult:
                     },
                 }
             )
-        splines = _audit_splines(progress)
+        spline_rows = _audit_splines(progress) if splines else []
     return AuditResult(
         rows=rows,
-        splines=splines,
+        splines=spline_rows,
         pairs=list(PAIRS),
         tolerances={
             "path": PATH_TOL,

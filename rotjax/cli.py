@@ -53,7 +53,7 @@ def _audit(args: argparse.Namespace) -> int:
             )
             return 2
     progress = audit_mod._stderr_progress if sys.stderr.isatty() else _plain_progress
-    result = audit_mod.audit(progress=progress)
+    result = audit_mod.audit(progress=progress, splines=not getattr(args, "no_splines", False))
     print(file=sys.stderr)
     print(audit_mod.format_markdown(result))
     if args.json:
@@ -85,6 +85,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     pa = sub.add_parser("audit", help="measure the seed's three properties (the default)")
     pa.add_argument("--json", metavar="PATH", help="write all the audit data as JSON")
     pa.add_argument("--plot", metavar="DIR", help="write PNG plots (needs matplotlib)")
+    pa.add_argument(
+        "--no-splines", action="store_true", help="skip the spline section (about a minute)"
+    )
     sub.add_parser("demo", help="print a few conversions")
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
     if args.command == "demo":

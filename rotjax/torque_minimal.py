@@ -152,9 +152,12 @@ def _solve(times, keys, m, boundary, ends, max_steps):
     h = jnp.diff(times)
     frac = jnp.arange(m, dtype=times.dtype) / m
     st = jnp.concatenate([(times[:-1, None] + h[:, None] * frac).reshape(-1), times[-1:]])
-    base = start(st)  # (..., N, 4)
+    # The start is only a chart for the free samples (the optimum does not depend on it),
+    # so it is held constant for derivatives: they reach the keys through the fixed
+    # samples and the implicit adjoint of the solve, not through C2Spline's Newton solve.
+    base = jax.lax.stop_gradient(start(st))  # (..., N, 4)
     knots = np.arange(0, st.shape[0], m)
-    base = base.at[..., knots, :].set(start.keys)  # exactly the keys at the knots
+    base = base.at[..., knots, :].set(start.keys)  # the keys (unflipped), with gradients
     tau = jnp.repeat(h / m, m)
     free = _free(k, m)
     flat_base = base.reshape((-1,) + base.shape[-2:])

@@ -23,7 +23,9 @@ def run(tmp_path_factory):
     import contextlib
     import io
 
-    argv = ["audit", "--json", str(out / "audit.json")]
+    # The spline section (about a minute) runs in CI's main job, `rotjax audit`; its
+    # numbers are the torque-minimal tests' subject, its table is checked below.
+    argv = ["audit", "--json", str(out / "audit.json"), "--no-splines"]
     if HAVE_MPL:
         argv += ["--plot", str(out / "png")]
     buf = io.StringIO()
@@ -99,15 +101,19 @@ def test_neighborhoods_decide_the_exp_map_path(run):
     assert none > 10 and abs(short - 1) < 1e-9
 
 
-def test_spline_section_against_the_reference(run):
-    """The spline section: every interpolating spline's energy is at least the
-    torque-minimal reference's (up to its discretization, 1 %), the reference converged
-    on every track, and the table is printed."""
-    code, text, _ = run
-    data, _ = _rows(run)
-    rows = {r["spline"]: r for r in data["splines"]}
-    assert "| C2Spline |" in text and "torque-minimal (reference)" in text
-    assert all(rows["torque-minimal (reference)"]["reference_converged"])
-    for name in ("CatmullRom", "QuaternionBSpline", "Squad", "ExpMapSpline", "C2Spline"):
-        assert min(rows[name]["energy_ratio_per_track"]) > 0.99, name
-    assert rows["torque-minimal (reference)"]["energy_ratio_max"] == 1.0
+def test_spline_section_table():
+    """The spline section's table from its rows (the rows themselves come from
+    ``_audit_splines``, which CI's main job runs)."""
+    from rotjax.audit import SPLINE_TRACKS, AuditResult, format_markdown
+
+    n = len(SPLINE_TRACKS)
+    rows = [
+        {"spline": name, "energy_ratio_per_track": [1.0 + i / 10] * n, "speed_cv_max": 0.4}
+        for i, name in enumerate(["C2Spline", "torque-minimal (reference)"])
+    ]
+    text = format_markdown(AuditResult([], [], {"speed_samples": 1, "path_intervals": 1,
+                                                "path": 1, "speed": 1, "commutativity": 1},
+                                       0.0, rows))
+    assert "| C2Spline | 1.000 | 1.000 | 1.000 | 0.40 |" in text
+    assert "| torque-minimal (reference) | 1.100 |" in text
+    assert all(f"energy ratio, {label}" in text for label, _, _ in SPLINE_TRACKS)

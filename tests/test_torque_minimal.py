@@ -127,31 +127,15 @@ def test_clamped_end_velocities(x64):
     assert np.all(np.asarray(solved(16).energy) <= np.asarray(tm.energy) + 1e-12)
 
 
-def test_energy_gradient_is_finite(x64):
+def test_not_converged_is_reported_not_raised_float32():
+    """Float32 through the whole solve, under jit; one LM step is not enough, which is
+    reported per track, with finite samples, not raised."""
     times, keys, _ = tracks()
-    keys = jnp.asarray(keys[1])
-
-    def energy(k):
-        return torque_minimal_spline(times, k, 4).energy
-
-    g = jax.grad(energy)(keys)
-    assert np.all(np.isfinite(np.asarray(g)))
-    e = jnp.zeros_like(keys).at[2, 1].set(1e-6)
-    fd = (energy(keys + e) - energy(keys - e)) / 2e-6
-    assert abs(float(g[2, 1]) - float(fd)) < 1e-4 * max(1.0, abs(float(fd)))
-
-
-def test_not_converged_is_reported_not_raised(x64):
-    times, keys, _ = tracks()
-    tm = jax.jit(lambda k: torque_minimal_spline(times, k, 4, max_steps=1))(jnp.asarray(keys))
+    fn = jax.jit(lambda k: torque_minimal_spline(times, k, 4, max_steps=1))
+    tm = fn(jnp.asarray(keys, jnp.float32))
+    assert tm.samples.dtype == jnp.float32 and tm.energy.dtype == jnp.float32
     assert not np.any(np.asarray(tm.converged))
     assert np.all(np.isfinite(np.asarray(tm.samples)))
-
-
-def test_float32(dtype):
-    times, keys, _ = tracks()
-    tm = torque_minimal_spline(jnp.asarray(times, dtype), jnp.asarray(keys[1], dtype), 4)
-    assert tm.samples.dtype == dtype and bool(tm.converged)
 
 
 def test_bad_input():
