@@ -45,11 +45,16 @@ import lineax as lx
 import numpy as np
 import optimistix as optx
 
-from rotjax._arrays import Array, ArrayLike, check_last
+from rotjax._arrays import Array, ArrayLike
 from rotjax._banded import BlockBanded
 from rotjax.conversions import _exp, _log
 from rotjax.quaternion import _conj, _mul
-from rotjax.spline._base import AbstractSpline, check_boundary, check_knots
+from rotjax.spline._base import (
+    AbstractSpline,
+    check_boundary,
+    check_end_velocities,
+    check_knots,
+)
 from rotjax.spline.c2 import C2Spline
 
 __all__ = ["torque_minimal_spline", "TorqueMinimalSpline"]
@@ -213,26 +218,5 @@ def torque_minimal_spline(
         raise ValueError(f"samples_per_segment: expected an integer >= 2, got {m}")
     times, keys = check_knots(times, keys)
     batch = keys.shape[:-2]
-    if boundary == "clamped":
-        if end_velocities is None or len(end_velocities) != 2:
-            raise ValueError(
-                "end_velocities: expected (w_start, w_end), each (..., 3), for "
-                f"boundary='clamped', got {end_velocities!r}"
-            )
-        vs = [check_last(v, 3, f"end_velocities[{i}]") for i, v in enumerate(end_velocities)]
-        for i, v in enumerate(vs):
-            try:
-                np.broadcast_to(np.empty(v.shape[:-1]), batch)
-            except ValueError:
-                raise ValueError(
-                    f"end_velocities[{i}]: expected shape (..., 3) broadcasting to the keys' "
-                    f"batch {batch}, got shape {v.shape}"
-                ) from None
-        ends = jnp.stack([jnp.broadcast_to(v, batch + (3,)) for v in vs], -2).astype(keys.dtype)
-    else:
-        if end_velocities is not None:
-            raise ValueError(
-                f"end_velocities: only for boundary='clamped', got boundary={boundary!r}"
-            )
-        ends = jnp.zeros(batch + (2, 3), keys.dtype)
+    ends = check_end_velocities(end_velocities, boundary, batch, keys.dtype)
     return _solve(times, keys, m, boundary, ends, max_steps)

@@ -84,6 +84,37 @@ def check_boundary(boundary: object, allowed: tuple[str, ...]) -> str:
     return boundary
 
 
+def check_end_velocities(
+    end_velocities: tuple[ArrayLike, ArrayLike] | None,
+    boundary: str,
+    batch: tuple[int, ...],
+    dtype,
+) -> Array:
+    """``(w_start, w_end)`` for ``boundary="clamped"`` as one ``(*batch, 2, 3)`` array (zeros
+    for other boundaries, which take none); raises ValueError naming the argument."""
+    if boundary != "clamped":
+        if end_velocities is not None:
+            raise ValueError(
+                f"end_velocities: only for boundary='clamped', got boundary={boundary!r}"
+            )
+        return jnp.zeros(batch + (2, 3), dtype)
+    if end_velocities is None or len(end_velocities) != 2:
+        raise ValueError(
+            "end_velocities: expected (w_start, w_end), each (..., 3), for "
+            f"boundary='clamped', got {end_velocities!r}"
+        )
+    vs = [check_last(v, 3, f"end_velocities[{i}]") for i, v in enumerate(end_velocities)]
+    for i, v in enumerate(vs):
+        try:
+            np.broadcast_to(np.empty(v.shape[:-1]), batch)
+        except ValueError:
+            raise ValueError(
+                f"end_velocities[{i}]: expected shape (..., 3) broadcasting to the keys' "
+                f"batch {batch}, got shape {v.shape}"
+            ) from None
+    return jnp.stack([jnp.broadcast_to(v, batch + (3,)) for v in vs], -2).astype(dtype)
+
+
 def _check_frame(frame: object) -> None:
     if frame not in FRAMES:
         raise ValueError(f"frame: expected 'body' or 'space', got {frame!r}")

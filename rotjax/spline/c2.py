@@ -11,7 +11,7 @@ import lineax as lx
 import numpy as np
 import optimistix as optx
 
-from rotjax._arrays import Array, ArrayLike, check_last
+from rotjax._arrays import Array, ArrayLike
 from rotjax._banded import BlockBanded
 from rotjax.conversions import _exp, _log
 from rotjax.neighborhood import _unflip
@@ -21,6 +21,7 @@ from rotjax.spline._base import (
     AbstractSpline,
     _is_concrete,
     check_boundary,
+    check_end_velocities,
     check_knots,
     gather,
     horner,
@@ -262,31 +263,7 @@ class C2Spline(AbstractSpline):
         times, keys = check_knots(times, keys)
         batch = keys.shape[:-2]
         k = keys.shape[-2]
-        if boundary == "clamped":
-            if end_velocities is None or len(end_velocities) != 2:
-                raise ValueError(
-                    "end_velocities: expected (w_start, w_end), each (..., 3), for "
-                    f"boundary='clamped', got {end_velocities!r}"
-                )
-            ws = check_last(end_velocities[0], 3, "end_velocities[0]")
-            we = check_last(end_velocities[1], 3, "end_velocities[1]")
-            for name, v in (("end_velocities[0]", ws), ("end_velocities[1]", we)):
-                try:
-                    np.broadcast_to(np.empty(v.shape[:-1]), batch)
-                except ValueError:
-                    raise ValueError(
-                        f"{name}: expected shape (..., 3) broadcasting to the keys' batch "
-                        f"{batch}, got shape {v.shape}"
-                    ) from None
-            ends = jnp.stack(
-                [jnp.broadcast_to(ws, batch + (3,)), jnp.broadcast_to(we, batch + (3,))], -2
-            ).astype(keys.dtype)
-        else:
-            if end_velocities is not None:
-                raise ValueError(
-                    f"end_velocities: only for boundary='clamped', got boundary={boundary!r}"
-                )
-            ends = jnp.zeros(batch + (2, 3), keys.dtype)
+        ends = check_end_velocities(end_velocities, boundary, batch, keys.dtype)
         keys = _unflip(keys)
         if boundary == "periodic" and _is_concrete(keys):
             gap = float(jnp.max(_angle(_mul(_conj(keys[..., 0, :]), keys[..., -1, :]))))
