@@ -36,10 +36,11 @@ from rotjax._matrix import _inverse
 __all__ = ["materialize", "band_transpose", "factor", "solve", "BlockBanded"]
 
 
-def materialize(mv, n: int, b: int, w: int, dtype) -> Array:
+def materialize(mv, n: int, b: int, w: int, dtype, sequential: bool = False) -> Array:
     """``band (n, 2w + 1, b, b)`` of the linear map ``mv: (n, b) -> (n, b)``, known to be
     block-banded with half-bandwidth ``w``, from ``(2w + 1) b`` products (module
-    docstring)."""
+    docstring): batched by ``vmap``, or one after another (``sequential``, a ``lax.map``)
+    where batching the products makes XLA:CPU fuse them badly."""
     p = 2 * w + 1
     blocks = jnp.arange(n)
     colour = blocks % p
@@ -48,7 +49,10 @@ def materialize(mv, n: int, b: int, w: int, dtype) -> Array:
         jnp.arange(b)[None, :, None, None] == jnp.arange(b)[None, None, None, :]
     )
     probes = probes.astype(dtype)  # (p, b, n, b)
-    ys = jax.vmap(jax.vmap(mv))(probes)  # (p, j, n rows, b out)
+    if sequential:
+        ys = jax.lax.map(mv, probes.reshape((p * b, n, b))).reshape((p, b, n, b))
+    else:
+        ys = jax.vmap(jax.vmap(mv))(probes)  # (p, j, n rows, b out)
     d = jnp.arange(p)
     cols = blocks[:, None] + d[None, :] - w  # (n, p): column block of band[r, d]
     c = cols % p
@@ -137,9 +141,19 @@ class BlockBanded(lx.AbstractLinearSolver):
     """A lineax solver for square operators on ``(n, b)`` arrays that are block-banded
     with half-bandwidth ``bandwidth`` (in blocks): ``init`` materializes the band by
     colouring (``(2w + 1) b`` operator products) and factors it; ``compute`` is two
-    scans. Transposes for implicit differentiation by transposing the band."""
+    scans. Transposes for implicit differentiation by transposing the band.
+
+    ``refine > 0`` is for operators that are only *nearly* banded (blocks decaying away
+    from the diagonal, as the normal equations of a spline fitted through a global solve):
+    the band read by colouring is then an approximation ``M`` of the operator ``A`` (the
+    dropped blocks, and those folded onto the band by the colouring), and ``refine`` steps
+    of iterative refinement ``x ← x + M⁻¹ (b − A x)`` (one product with ``A`` each) make
+    the solve exact to the extent that ``‖I − M⁻¹A‖ < 1`` contracts (Golub and Van Loan,
+    *Matrix Computations*, §3.5.3, with ``M`` as the approximate factorization)."""
 
     bandwidth: int = eqx.field(static=True, default=1)
+    refine: int = eqx.field(static=True, default=0)
+    sequential: bool = eqx.field(static=True, default=False)
 
     def init(self, operator: lx.AbstractLinearOperator, options: dict[str, Any]):
         del options
@@ -147,18 +161,24 @@ class BlockBanded(lx.AbstractLinearSolver):
         if struct.shape != operator.out_structure().shape or len(struct.shape) != 2:
             raise ValueError("BlockBanded: expected a square operator on (n, b) arrays")
         n, b = struct.shape
-        band = materialize(operator.mv, n, b, self.bandwidth, struct.dtype)
-        return band, factor(band)
+        band = materialize(operator.mv, n, b, self.bandwidth, struct.dtype, self.sequential)
+        return band, factor(band), (operator if self.refine else None)
 
     def compute(self, state, vector, options):
         del options
-        _, factors = state
-        return solve(factors, vector), lx.RESULTS.successful, {}
+        _, factors, operator = state
+        x = solve(factors, vector)
+        if self.refine:
+            def step(_, x):
+                return x + solve(factors, vector - operator.mv(x))
+
+            x = jax.lax.fori_loop(0, self.refine, step, x)
+        return x, lx.RESULTS.successful, {}
 
     def transpose(self, state, options):
-        band, _ = state
+        band, _, operator = state
         bt = band_transpose(band)
-        return (bt, factor(bt)), options
+        return (bt, factor(bt), None if operator is None else operator.transpose()), options
 
     def conj(self, state, options):
         return state, options

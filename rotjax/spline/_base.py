@@ -174,11 +174,31 @@ class AbstractSpline(eqx.Module):
     #: The order of continuity of the curve: 1 (the angular velocity is continuous) or 2
     #: (the angular acceleration too).
     continuity: ClassVar[int] = 2
+    #: How many consecutive keys one segment of the curve depends on (4 for the local
+    #: constructions), or None where every key moves every segment through a global solve
+    #: (``C2Spline``, the natural cubics): :func:`rotjax.fit.fit_spline` reads it for the
+    #: bandwidth of its normal equations.
+    key_support: ClassVar[int | None] = None
+
+    @classmethod
+    def first_key(cls, segment: Array, num_keys: int) -> Array:
+        """The first of the :attr:`key_support` consecutive keys that segment ``segment``
+        (int array) depends on, for a spline of ``num_keys`` keys (classes with a
+        :attr:`key_support` only): ``segment − 1`` (the key before the segment), kept
+        inside the keys, unless the class says otherwise."""
+        width = min(cls.key_support, num_keys)
+        return jnp.clip(segment - 1, 0, num_keys - width)
+
+    @classmethod
+    def breakpoints(cls, times: Array) -> Array:
+        """The segment boundaries ``(S + 1,)`` of a spline of this class on knot times
+        ``times (K,)``: the knot times themselves unless the class says otherwise."""
+        return times
 
     @property
     def breaks(self) -> Array:
-        """Segment boundaries ``(S + 1,)``: the knot times unless the spline says otherwise."""
-        return self.times
+        """Segment boundaries ``(S + 1,)``: :meth:`breakpoints` of the knot times."""
+        return type(self).breakpoints(self.times)
 
     @abc.abstractmethod
     def _segment(self, idx: Array, t: Array) -> Array:

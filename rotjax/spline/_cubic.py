@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-import lineax as lx
 
 from rotjax._arrays import Array
 
@@ -64,14 +63,39 @@ def spline_matrix(h: Array, boundary: str) -> tuple[Array, Array, Array]:
 
 def solve_tridiagonal(lower: Array, diag: Array, upper: Array, b: Array) -> Array:
     """Solve ``A x = b`` for a tridiagonal ``A (K, K)`` and ``b (..., K, n)`` (every
-    column shares ``A``). ``lower[i] = A[i+1, i]``, ``upper[i] = A[i, i+1]``."""
+    column shares ``A``). ``lower[i] = A[i+1, i]``, ``upper[i] = A[i, i+1]``.
+
+    The Thomas algorithm (Golub and Van Loan, *Matrix Computations*, Algorithm 4.3.6),
+    two ``lax.scan`` passes; no pivoting, for the diagonally dominant spline systems
+    here. Not ``lineax``: its derivative rule solves with ``throw=True``, so a caller
+    that linearizes a spline at a placeholder point (optimistix does, before its first
+    step, with zeros for the operator) stopped with lineax's "non-finite input" error
+    (:mod:`rotjax.fit`). A non-finite ``b`` gives a non-finite result."""
     if diag.shape[0] == 1:
         return b / diag[0]
-    op = lx.TridiagonalLinearOperator(diag, lower, upper)
-    cols = jnp.moveaxis(b, -2, -1)
-    flat = cols.reshape(-1, cols.shape[-1])
-    sol = jax.vmap(lambda r: lx.linear_solve(op, r, lx.Tridiagonal()).value)(flat)
-    return jnp.moveaxis(sol.reshape(cols.shape), -1, -2)
+    x = jnp.moveaxis(b, -2, 0)  # (K, ..., n)
+    sub = jnp.concatenate([jnp.zeros_like(lower[:1]), lower])  # A[i, i−1]
+    sup = jnp.concatenate([upper, jnp.zeros_like(upper[:1])])  # A[i, i+1]
+    shape = (1,) * (x.ndim - 1)
+
+    def forward(carry, item):
+        c_prev, d_prev = carry
+        a, bb, c, d = item
+        m = bb - a * c_prev
+        c_new = c / m
+        d_new = (d - a.reshape(shape) * d_prev) / m.reshape(shape)
+        return (c_new, d_new), (c_new, d_new)
+
+    init = (jnp.zeros((), diag.dtype), jnp.zeros(x.shape[1:], x.dtype))
+    _, (cs, ds) = jax.lax.scan(forward, init, (sub, diag, sup, x))
+
+    def backward(x_next, item):
+        c, d = item
+        xi = d - c.reshape(shape) * x_next
+        return xi, xi
+
+    _, out = jax.lax.scan(backward, jnp.zeros(x.shape[1:], x.dtype), (cs, ds), reverse=True)
+    return jnp.moveaxis(out, 0, -2)
 
 
 def _solve_cyclic(h: Array, b: Array) -> Array:

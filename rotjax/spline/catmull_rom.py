@@ -39,6 +39,7 @@ class CatmullRom(AbstractQuaternionCubic):
     """
 
     continuity = 1
+    key_support = 4
 
     @staticmethod
     def tangents(times: Array, keys: Array) -> Array:

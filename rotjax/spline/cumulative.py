@@ -75,6 +75,7 @@ class CumulativeBSpline(AbstractSpline):
     """
 
     interpolating = False
+    key_support = 4
 
     times: Array
     keys: Array
@@ -86,19 +87,47 @@ class CumulativeBSpline(AbstractSpline):
         self.times = times
         self.keys, self.increments, self.basis = _fit(times, keys)
 
-    @property
-    def breaks(self) -> Array:
+    @classmethod
+    def first_key(cls, segment: Array, num_keys: int) -> Array:
+        """Span ``s`` of the breakpoints uses control points ``s … s + 3``."""
+        return segment
+
+    @classmethod
+    def breakpoints(cls, times: Array) -> Array:
         """``times[0], times[2:-2], times[-1]``: the distinct knots, ``(K − 2,)``."""
-        t = self.times
-        return jnp.concatenate([t[:1], t[2:-2], t[-1:]])
+        return jnp.concatenate([times[:1], times[2:-2], times[-1:]])
+
+    @staticmethod
+    def times_for(breaks: ArrayLike) -> Array:
+        """Knot times ``(S + 3,)`` whose breakpoints are ``breaks (S + 1,)`` (strictly
+        increasing, ``S >= 1``): ``times[1]`` and ``times[-2]``, which count but do not
+        shape the curve, are put at the middle of the first and last spans. With it a
+        spline is laid out by its segments, e.g. ``times_for(jnp.arange(0, 10.01, 0.1))``
+        for a segment every 0.1 s, ``S + 3`` control points."""
+        b = jnp.asarray(breaks)
+        if b.ndim != 1 or b.shape[0] < 2:
+            raise ValueError(f"breaks: expected shape (S + 1,) with S >= 1, got {b.shape}")
+        return jnp.concatenate([b[:1], 0.5 * (b[:1] + b[1:2]), b[1:-1],
+                                0.5 * (b[-2:-1] + b[-1:]), b[-1:]])
+
+    @classmethod
+    def from_breaks(cls, breaks: ArrayLike, keys: ArrayLike) -> CumulativeBSpline:
+        """The spline with breakpoints ``breaks (S + 1,)`` and control points ``keys (...,
+        S + 3, 4)`` (:meth:`times_for`)."""
+        return cls(cls.times_for(breaks), keys)
 
     def _segment(self, idx: Array, t: Array) -> Array:
         u = self._local(idx, t)
-        bt = horner(self.basis[idx][:, :, :], u)  # (T, 3)
+        bt = horner(self.basis[idx], u)  # (T, 3)
         q = jnp.take(self.keys, idx, axis=-2)
+        # The three increments of each sample gathered and exponentiated in one call:
+        # three separate exp calls chained by products made XLA:CPU duplicate their
+        # trigonometry in the derivatives (a Jacobian-transpose product 11× slower,
+        # measured in benchmarks/fit.py's setting: 34 ms against 3 ms, 1 201 samples).
+        w = jnp.take(self.increments, idx[:, None] + np.arange(3), axis=-2)  # (..., T, 3, 3)
+        e = _exp(w * bt[:, :, None])
         for c in range(3):
-            w = jnp.take(self.increments, idx + c, axis=-2)
-            q = _mul(q, _exp(w * bt[:, c : c + 1]))
+            q = _mul(q, e[..., c, :])
         return q
 
 

@@ -45,6 +45,7 @@ class Squad(AbstractSpline):
     """
 
     continuity = 1
+    key_support = 4
 
     times: Array
     keys: Array

@@ -1,0 +1,542 @@
+"""Fitting rotation splines to orientation data (and gyroscope rates) by nonlinear least
+squares: :func:`fit_spline`.
+
+The problem. Given samples ``s_i (T, 4)`` at times ``t_i`` and a spline class whose keys
+are its parameters, find the keys ``k_0 … k_{K−1}`` at the knot times that minimize
+
+    E = Σ_i w_i ρ(|r_i|²) + Σ_g |(ω(t_g) − ω̂_g) / σ_g|² + λ ∫ |ω̇|² dt,
+    r_i = log(q(t_i)* ⊗ s_i) / σ,
+
+with ``q(t)`` the spline through the keys, ``log`` the rotation vector of the shortest
+way round (so ``s_i`` and ``−s_i`` give the same residual), ``ω̂_g`` body-frame rates of
+a gyroscope at ``gyro_times`` and ``ω, ω̇`` the spline's body angular velocity and
+acceleration. The robust losses on ``s = |r|²`` (Huber 1964; the Cauchy/Lorentzian
+loss of Black and Anandan 1996; both with the transition at ``|r| = 1``, one ``sigma``):
+
+    "l2":     ρ(s) = s
+    "huber":  ρ(s) = s for s ≤ 1, 2√s − 1 beyond
+    "cauchy": ρ(s) = log(1 + s)
+
+enter the least-squares solver as the rescaled residual ``r̃ = r √(ρ(s)/s)``, so that
+``|r̃|² = ρ(s)`` exactly (Triggs, McLauchlan, Hartley and Fitzgibbon, "Bundle adjustment —
+a modern synthesis", 2000, §4.3: the robustified residual; Gauss–Newton on it is the
+square-root form of iteratively reweighted least squares). The smoothing integral is a
+three-point Gauss–Legendre rule on every segment (exact for the squared acceleration of a
+cubic-like segment up to degree 5 in its parameter).
+
+Unknowns. Tangent increments ``δ_k ∈ R³``: ``k_k = k̄_k ⊗ exp(δ_k)`` around start keys
+``k̄_k`` read off the data (no unit-norm constraint). The start key at knot ``τ_k`` is the
+principal eigenvector of ``Σ_i a_ki s_i s_iᵀ`` (a weighted chordal mean, sign-blind, the
+same for ``s`` and ``−s``; Markley et al., "Averaging quaternions", 2007), with hat
+weights ``a_ki`` of half-width the larger knot spacing beside ``τ_k`` (at least 1.5 times
+the distance to the nearest sample), times the sample weights, by eight power
+iterations from the nearest sample: a lone glitch among the samples of a window (an
+eigenvalue of at most its weight) does not move it. The start carries no gradient (the
+optimum does not depend on the chart).
+
+Solve. Levenberg–Marquardt (``optimistix.least_squares``), each damped step through the
+normal equations ``(JᵀJ + μI) Δ = −Jᵀr``. A sample touches only the keys of its segment,
+so ``JᵀJ`` is block banded in the keys (``3 × 3`` blocks, half-bandwidth ``key_support −
+1`` = 3 for the local classes ``CatmullRom``, ``Squad``, ``CumulativeBSpline``): it is
+materialized by colouring with ``(2w + 1)·3`` products of ``JᵀJ`` and factored by the
+block-banded LU of :mod:`rotjax._banded`, ``O(K)`` a step; no Jacobian of all samples ×
+all keys is formed. The globally coupled classes (``C2Spline``, ``QuaternionCubic``,
+``ExpMapSpline``: every key moves every segment through a tridiagonal solve, with
+influence decaying like ``(2 − √3)^d ≈ 0.27^d`` over ``d`` knots) get the band of width
+``w = 4`` as a preconditioner and iterative refinement to the exact step
+(:class:`~rotjax._banded.BlockBanded` ``refine``); a spline of at most nine keys is
+materialized whole. The fit is differentiable in the samples, weights and rates by
+implicit differentiation of the optimum (``optimistix.ImplicitAdjoint``, the same banded
+solver on the Hessian).
+"""
+
+from __future__ import annotations
+
+import operator as _operator
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import lineax as lx
+import numpy as np
+import optimistix as optx
+
+from rotjax import _banded
+from rotjax._arrays import Array, ArrayLike, as_float_array, check_finite, check_last, is_concrete
+from rotjax._banded import BlockBanded
+from rotjax._lie import _exp, _log
+from rotjax._quat import _conj, _mul, _normalize
+from rotjax.spline._base import AbstractSpline
+
+__all__ = ["fit_spline", "FitResult", "LOSSES"]
+
+LOSSES = ("l2", "huber", "cauchy")
+
+#: Half-bandwidth (in keys) of the banded preconditioner of the globally coupled classes,
+#: and the refinement steps by dtype bits (the contraction measured on them: about 0.02 a
+#: step, tests/test_fit.py).
+_GLOBAL_BANDWIDTH = 4
+_REFINE = {32: 4, 64: 8}
+#: Power iterations of the start keys.
+_POWER_STEPS = 8
+#: Gauss–Legendre nodes and weights on [0, 1], three points.
+_GL_U = np.array([0.5 - 0.5 * np.sqrt(0.6), 0.5, 0.5 + 0.5 * np.sqrt(0.6)])
+_GL_W = np.array([5.0, 8.0, 5.0]) / 18.0
+
+
+class FitResult(eqx.Module):
+    """What :func:`fit_spline` returns.
+
+    * ``spline``: the fitted spline, an instance of the class asked for on the knots,
+      keys ``(..., K, 4)``;
+    * ``converged (...)``: bool per track, Levenberg–Marquardt's test passed within
+      ``max_steps`` and the result is finite (a track that failed keeps its best iterate);
+    * ``num_steps (...)``: steps taken per track;
+    * ``rms (...)``: the RMS rotation angle of the orientation residuals, radians
+      (unweighted, not normalized by ``sigma``, outliers included);
+    * ``residuals (..., T, 3)``: the orientation residuals ``log(q(t_i)* ⊗ s_i)``,
+      rotation vectors in radians (body frame of the curve);
+    * ``objective (...)``: ``E`` at the solution (module docstring).
+    """
+
+    spline: AbstractSpline
+    converged: Array
+    num_steps: Array
+    rms: Array
+    residuals: Array
+    objective: Array
+
+
+def _robust(r: Array, loss: str) -> Array:
+    """``r √(ρ(|r|²)/|r|²)`` for ``r (..., 3)``, the residual whose square is ``ρ``; the
+    factor is 1 at ``r = 0``, where the Cauchy ratio ``log(1+s)/s`` takes its series
+    ``1 − s/2 + s²/3 − s³/4`` (double where: its exact form cancels as ``s → 0``)."""
+    if loss == "l2":
+        return r
+    s = jnp.sum(r * r, axis=-1, keepdims=True)
+    if loss == "huber":
+        big = s > 1.0
+        s_big = jnp.where(big, s, 1.0)
+        factor = jnp.where(big, jnp.sqrt((2.0 * jnp.sqrt(s_big) - 1.0) / s_big), 1.0)
+        return r * factor
+    small = s < (1e-2 if jnp.finfo(r.dtype).bits < 64 else 1e-4)
+    s_safe = jnp.where(small, 1.0, s)
+    ratio = jnp.where(small, 1.0 - s * (0.5 - s * (1.0 / 3.0 - 0.25 * s)),
+                      jnp.log1p(s_safe) / s_safe)
+    return r * jnp.sqrt(ratio)
+
+
+def _rho(r: Array, loss: str) -> Array:
+    rr = _robust(r, loss)
+    return jnp.sum(rr * rr, axis=-1)
+
+
+def _start_keys(knots: Array, sample_times: Array, samples: Array, weights: Array) -> Array:
+    """Start keys ``(N, K, 4)`` from samples ``(N, T, 4)`` (module docstring)."""
+    h = jnp.diff(knots)
+    half = jnp.maximum(jnp.concatenate([h[:1], h]), jnp.concatenate([h, h[-1:]]))
+    dist = jnp.abs(sample_times[None, :] - knots[:, None])  # (K, T)
+    nearest = jnp.argmin(dist, axis=1)
+    half = jnp.maximum(half, 1.5 * jnp.min(dist, axis=1))
+    a = jnp.maximum(0.0, 1.0 - dist / half[:, None])[None] * weights[:, None, :]  # (N, K, T)
+    s = _normalize(samples)
+    v = jnp.take(s, nearest, axis=1)  # (N, K, 4)
+
+    def power(_, v):
+        proj = jnp.einsum("ntc,nkc->nkt", s, v)
+        return _normalize(jnp.einsum("nkt,ntc->nkc", a * proj, s))
+
+    return jax.lax.stop_gradient(jax.lax.fori_loop(0, _POWER_STEPS, power, v))
+
+
+class _Problem(eqx.Module):
+    """The fixed data of one fit, shared by every track (the per-track data travels in
+    the residual function's ``args``)."""
+
+    kind: type = eqx.field(static=True)
+    options: dict
+    knots: Array
+    sample_times: Array
+    gyro_times: Array | None
+    quad_times: Array | None
+    quad_weights: Array | None
+    loss: str = eqx.field(static=True)
+
+    def spline(self, keys: Array) -> AbstractSpline:
+        return self.kind(self.knots, keys, **self.options)
+
+    def orientation(self, spline: AbstractSpline, samples: Array) -> Array:
+        """``log(q(t_i)* ⊗ s_i)`` ``(..., T, 3)``, radians."""
+        return _log(_mul(_conj(spline(self.sample_times)), samples))
+
+    def windows(self, k: int) -> Array:
+        """The first key of every residual row ``(R,)``, in :meth:`residuals`' order."""
+        breaks = self.kind.breakpoints(self.knots)
+
+        def first(t):
+            seg = jnp.clip(jnp.searchsorted(breaks, t, side="right") - 1, 0,
+                           breaks.shape[0] - 2)
+            return self.kind.first_key(seg, k)
+
+        parts = [first(self.sample_times)]
+        if self.gyro_times is not None:
+            parts.append(first(self.gyro_times))
+        if self.quad_times is not None:
+            parts.append(first(self.quad_times))
+        return jnp.concatenate(parts)
+
+    def residuals(self, delta: Array, args) -> Array:
+        base, samples, sqrt_w, rates, sigma, gyro_sigma, smoothing = args
+        spline = self.spline(_mul(base, _exp(delta)))
+        # Every part times sigma, so that the solver's residuals are in radians (its
+        # tolerances are then in radians for both the keys and the residuals, whatever
+        # sigma); the minimizer is that of E.
+        parts = [sigma * _robust(self.orientation(spline, samples) / sigma, self.loss)
+                 * sqrt_w[:, None]]
+        if self.gyro_times is not None:
+            parts.append((spline.angular_velocity(self.gyro_times) - rates)
+                         * (sigma / gyro_sigma))
+        if self.quad_times is not None:
+            acc = spline.angular_acceleration(self.quad_times)
+            parts.append(acc * (sigma * jnp.sqrt(smoothing * self.quad_weights))[:, None])
+        return jnp.concatenate(parts, axis=0)
+
+
+def _cap(sqrt_mu: Array) -> Array:
+    """The damping's square root, kept below ``√max / 4``: Levenberg–Marquardt sets
+    ``μ`` to the largest float once its step size falls below eps (a run of rejected
+    steps at rounding level), and ``√μ · √μ`` then overflowed to inf, which made the
+    step NaN and the track fail as "singular" (or, through ``lineax.Normal``, stopped the
+    solve with lineax's "non-finite input" error). Capped, the step is just tiny."""
+    return jnp.minimum(sqrt_mu, float(jnp.finfo(sqrt_mu.dtype).max) ** 0.5 / 4)
+
+
+class _DampedNormal(lx.AbstractLinearSolver):
+    """The damped least-squares step for optimistix's ``A = [J; √μ I]`` through the normal
+    equations ``(JᵀJ + μI) x = Aᵀv``, with ``μ`` capped (:func:`_cap`) and the square
+    solve by ``inner`` (a :class:`~rotjax._banded.BlockBanded`): the general path, for
+    the globally coupled classes."""
+
+    inner: BlockBanded
+
+    def init(self, operator: lx.AbstractLinearOperator, options):
+        struct = operator.in_structure()
+        e0 = jnp.zeros(struct.shape, struct.dtype).at[0, 0].set(1.0)
+        sqrt_mu = _cap(operator.mv(e0)[1][0, 0])
+        at = operator.transpose()
+
+        def normal(x):
+            jx = operator.mv(x)[0]
+            return at.mv((jx, jnp.zeros_like(x))) + sqrt_mu * sqrt_mu * x
+
+        square = lx.FunctionLinearOperator(normal, struct, lx.symmetric_tag)
+        return self.inner.init(square, options), at, sqrt_mu
+
+    def compute(self, state, vector, options):
+        inner, at, sqrt_mu = state
+        v1, v2 = vector
+        rhs = at.mv((v1, jnp.zeros_like(v2))) + sqrt_mu * v2
+        return self.inner.compute(inner, rhs, options)
+
+    def transpose(self, state, options):
+        raise NotImplementedError("_DampedNormal solves least-squares steps only")
+
+    def conj(self, state, options):
+        return state, options
+
+    def assume_full_rank(self) -> bool:
+        return True
+
+
+class _WindowedNormal(lx.AbstractLinearSolver):
+    """The damped least-squares step ``min |A x − v|`` for optimistix's operator ``A = [J;
+    √μ I]`` when every residual row ``n`` (a 3-vector) depends only on the ``width`` keys
+    from ``windows[n]`` on: forward-mode products only.
+
+    ``J`` is read by colouring its columns (keys ``≡ c (mod width)`` share a probe: no row
+    sees two of them), ``width · 3`` Jacobian-vector products; each row's blocks
+    ``J_{n,a} (3 × 3)``, ``a < width``, are picked from the colour of key
+    ``windows[n] + a``; ``AᵀA = JᵀJ + μI`` is summed block by block into the band of
+    half-bandwidth ``width − 1`` and factored by :func:`rotjax._banded.factor`, and
+    ``Aᵀv = Jᵀ v₁ + √μ v₂`` is formed from the same blocks. No transposed (reverse-mode)
+    pass: on XLA:CPU the transposes of the spline code fused into kernels that recompute
+    their operands, about 70× the cost of the forward products here (measured: 1.2 s
+    against 17 ms a step, 1 201 samples)."""
+
+    windows: Array
+    width: int = eqx.field(static=True)
+
+    def init(self, operator: lx.AbstractLinearOperator, options):
+        del options
+        k, b = operator.in_structure().shape
+        w = self.width
+        colour = jnp.arange(k) % w
+        probes = ((colour[None, None, :, None] == jnp.arange(w)[:, None, None, None])
+                  & (jnp.arange(b)[None, :, None, None] == jnp.arange(b)[None, None, None, :]))
+        probes = probes.astype(operator.in_structure().dtype)  # (w, 3, K, 3)
+        jr, damp = jax.vmap(jax.vmap(operator.mv))(probes)  # (w, 3, R, 3), (w, 3, K, 3)
+        sqrt_mu = _cap(damp[0, 0, 0, 0])
+        rows = jnp.arange(self.windows.shape[0])
+        slot_keys = self.windows[:, None] + jnp.arange(w)  # (R, w)
+        # blocks[n, a, i, o] = ∂r_{n,o} / ∂δ_{windows[n] + a, i}
+        blocks = jr[slot_keys % w, :, rows[:, None], :]  # (R, w, 3, 3)
+        pair = jnp.einsum("naio,nbjo->nabij", blocks, blocks)  # (R, w, w, 3, 3)
+        band_w = 2 * w - 1
+        offset = jnp.arange(w)[None, :] - jnp.arange(w)[:, None] + (w - 1)  # (a, b) -> d
+        seg = slot_keys[:, :, None] * band_w + offset[None]  # (R, w, w)
+        band = jax.ops.segment_sum(pair.reshape((-1, b, b)), seg.reshape(-1),
+                                   num_segments=k * band_w).reshape((k, band_w, b, b))
+        band = band.at[:, w - 1].add(sqrt_mu * sqrt_mu * jnp.eye(b, dtype=band.dtype))
+        return _banded.factor(band), blocks, sqrt_mu
+
+    def compute(self, state, vector, options):
+        del options
+        factors, blocks, sqrt_mu = state
+        v1, v2 = vector
+        k = v2.shape[0]
+        w = self.width
+        contrib = jnp.einsum("naio,no->nai", blocks, v1)  # (R, w, 3)
+        keys = self.windows[:, None] + jnp.arange(w)
+        atv = jax.ops.segment_sum(contrib.reshape((-1, 3)), keys.reshape(-1),
+                                  num_segments=k) + sqrt_mu * v2
+        return _banded.solve(factors, atv), lx.RESULTS.successful, {}
+
+    def transpose(self, state, options):
+        raise NotImplementedError("_WindowedNormal solves least-squares steps only")
+
+    def conj(self, state, options):
+        return state, options
+
+    def assume_full_rank(self) -> bool:
+        return True
+
+
+def _solvers(problem: _Problem, k: int, dtype) -> tuple[lx.AbstractLinearSolver, BlockBanded]:
+    """``(step solver, adjoint solver)`` for ``k`` keys (module docstring): forward-only
+    windowed normal equations for the local classes, the banded LU of ``JᵀJ`` (refined
+    for the global classes) otherwise; the adjoint's Hessian solve by the band."""
+    cls = problem.kind
+    if cls.key_support is not None:
+        width = min(cls.key_support, k)
+        return _WindowedNormal(problem.windows(k), width), BlockBanded(bandwidth=width - 1)
+    if k - 1 <= _GLOBAL_BANDWIDTH * 2:
+        banded = BlockBanded(bandwidth=k - 1)
+    else:
+        banded = BlockBanded(bandwidth=_GLOBAL_BANDWIDTH,
+                             refine=_REFINE[jnp.finfo(dtype).bits])
+    return _DampedNormal(banded), banded
+
+
+def _tolerances(dtype) -> tuple[float, float]:
+    return (1e-9, 1e-9) if jnp.finfo(dtype).bits == 64 else (1e-5, 1e-5)
+
+
+@eqx.filter_jit
+def _fit(problem: _Problem, samples, weights, rates, sigma, gyro_sigma, smoothing, max_steps):
+    """Every track ``(N, …)`` fitted in one vmapped solve: ``(keys (N, K, 4), converged,
+    num_steps, residuals (N, T, 3), objective)``."""
+    base = _start_keys(problem.knots, problem.sample_times, samples, weights)
+    k = problem.knots.shape[0]
+    dtype = samples.dtype
+    solver, adjoint_solver = _solvers(problem, k, dtype)
+    rtol, atol = _tolerances(dtype)
+    sqrt_w = jnp.sqrt(weights)
+
+    def one(base, samples, sqrt_w, rates):
+        args = (base, samples, sqrt_w, rates, sigma, gyro_sigma, smoothing)
+        x0 = jnp.zeros((k, 3), dtype)
+        sol = optx.least_squares(
+            problem.residuals,
+            optx.LevenbergMarquardt(rtol=rtol, atol=atol, linear_solver=solver),
+            x0,
+            args,
+            max_steps=max_steps,
+            adjoint=optx.ImplicitAdjoint(linear_solver=adjoint_solver),
+            throw=False,
+        )
+        finite = jnp.all(jnp.isfinite(sol.value))
+        delta = jnp.where(finite, sol.value, x0)
+        keys = _mul(base, _exp(delta))
+        spline = problem.spline(keys)
+        res = problem.orientation(spline, samples)
+        r = problem.residuals(delta, args) / sigma
+        ok = finite & (sol.result == optx.RESULTS.successful)
+        return keys, ok, sol.stats["num_steps"], res, jnp.sum(r * r)
+
+    return jax.vmap(one)(base, samples, sqrt_w, rates)
+
+
+def _check_times(x: ArrayLike, name: str) -> Array:
+    x = as_float_array(x, name)
+    if x.ndim != 1:
+        raise ValueError(f"{name}: expected shape (n,), got shape {x.shape}")
+    check_finite(x, name)
+    if is_concrete(x) and x.shape[0] > 1:
+        v = np.asarray(x)
+        d = np.diff(v)
+        if not np.all(d > 0):
+            i = int(np.argmax(~(d > 0)))
+            raise ValueError(f"{name}: expected strictly increasing values, got {name}[{i}] "
+                             f"= {v[i]} >= {name}[{i + 1}] = {v[i + 1]}")
+    return x
+
+
+def _check_inside(x: Array, knots: Array, name: str) -> None:
+    if is_concrete(x, knots):
+        v, kn = np.asarray(x), np.asarray(knots)
+        if v.size and (v.min() < kn[0] or v.max() > kn[-1]):
+            raise ValueError(f"{name}: expected times inside the knots' span "
+                             f"[{kn[0]}, {kn[-1]}], got [{v.min()}, {v.max()}]")
+
+
+def _check_positive(x: ArrayLike, name: str) -> Array:
+    x = as_float_array(x, name)
+    if x.ndim != 0:
+        raise ValueError(f"{name}: expected a scalar, got shape {x.shape}")
+    if is_concrete(x) and not float(x) > 0:
+        raise ValueError(f"{name}: expected a positive number, got {float(x)}")
+    return x
+
+
+def fit_spline(
+    cls: type[AbstractSpline],
+    knots: ArrayLike,
+    sample_times: ArrayLike,
+    samples: ArrayLike,
+    *,
+    sigma: ArrayLike = 0.01,
+    loss: str = "l2",
+    weights: ArrayLike | None = None,
+    smoothing: ArrayLike = 0.0,
+    gyro: tuple[ArrayLike, ArrayLike] | None = None,
+    gyro_sigma: ArrayLike = 0.01,
+    max_steps: int = 64,
+    **spline_options,
+) -> FitResult:
+    """Fit a spline of class ``cls`` on ``knots (K,)`` to ``samples (..., T, 4)`` at
+    ``sample_times (T,)`` (module docstring for the objective, the start and the solver).
+
+    * ``cls``: a class of :mod:`rotjax.spline` built as ``cls(times, keys, **options)``
+      (``CatmullRom``, ``QuaternionCubic``, ``Squad``, ``ExpMapSpline``,
+      ``CumulativeBSpline`` — whose keys are control points, the natural choice for
+      smoothing; lay it out by segments with :meth:`CumulativeBSpline.times_for` — and
+      ``C2Spline``); ``spline_options`` go to it (e.g. ``boundary=`` for ``C2Spline``),
+      shared by every track.
+    * ``knots (K,)``: strictly increasing, their span covering every sample (and gyro)
+      time; the spline's ``times``.
+    * ``samples (..., T, 4)``: one track per leading index, all fitted in one compiled,
+      vmapped call, each with its own flags; any norm, any sign.
+    * ``sigma``: the orientation noise scale in radians (residuals are divided by it);
+      ``loss``: ``"l2"``, ``"huber"`` or ``"cauchy"``; ``weights``: ``(..., T)`` or
+      ``(T,)``, non-negative, default ones.
+    * ``smoothing``: ``λ`` of the ``λ ∫|ω̇|² dt`` term (rad² / unit of ``t``³ in the
+      normalized objective), which keeps a fit with few samples per knot well posed.
+    * ``gyro = (gyro_times (G,), rates (..., G, 3))``: body-frame angular velocity samples
+      (radians per unit of ``t``), residuals over ``gyro_sigma``.
+    * ``max_steps``: Levenberg–Marquardt steps at most (a static count).
+
+    Returns a :class:`FitResult`. Differentiable in ``samples``, ``weights``, the rates
+    and the scales (implicit differentiation). On concrete inputs, bad arguments raise
+    ValueError or TypeError naming the argument; under ``jit`` only the shape checks run,
+    and a track that fails to converge is flagged, not raised.
+    """
+    if not (isinstance(cls, type) and issubclass(cls, AbstractSpline)):
+        raise TypeError(f"cls: expected a spline class of rotjax.spline, got {cls!r}")
+    if loss not in LOSSES:
+        raise ValueError(f"loss: expected one of {LOSSES}, got {loss!r}")
+    try:
+        max_steps = _operator.index(max_steps)
+    except TypeError:
+        raise TypeError(f"max_steps: expected an integer, got {type(max_steps).__name__}") \
+            from None
+    if max_steps < 1:
+        raise ValueError(f"max_steps: expected an integer >= 1, got {max_steps}")
+    knots = _check_times(knots, "knots")
+    k = knots.shape[0]
+    sample_times = _check_times(sample_times, "sample_times")
+    samples = check_last(samples, 4, "samples", "T samples along axis -2")
+    if samples.ndim < 2 or samples.shape[-2] != sample_times.shape[0]:
+        raise ValueError(f"samples: expected shape (..., T, 4) with T = "
+                         f"{sample_times.shape[0]} (one per sample time), got shape "
+                         f"{samples.shape}")
+    check_finite(samples, "samples")
+    _check_inside(sample_times, knots, "sample_times")
+    batch = samples.shape[:-2]
+    t = sample_times.shape[0]
+    dtype = jnp.result_type(knots.dtype, sample_times.dtype, samples.dtype)
+
+    if weights is None:
+        weights = jnp.ones((t,), dtype)
+    weights = as_float_array(weights, "weights")
+    if weights.shape[-1:] != (t,):
+        raise ValueError(f"weights: expected shape (..., T) with T = {t}, got shape "
+                         f"{weights.shape}")
+    try:
+        weights = jnp.broadcast_to(weights, batch + (t,))
+    except ValueError:
+        raise ValueError(f"weights: expected shape (..., {t}) broadcasting to the samples' "
+                         f"batch {batch}, got shape {weights.shape}") from None
+    check_finite(weights, "weights")
+    if is_concrete(weights) and np.any(np.asarray(weights) < 0):
+        raise ValueError("weights: expected non-negative values, got a negative weight")
+
+    sigma = _check_positive(sigma, "sigma")
+    gyro_sigma = _check_positive(gyro_sigma, "gyro_sigma")
+    smoothing = as_float_array(smoothing, "smoothing")
+    if smoothing.ndim != 0:
+        raise ValueError(f"smoothing: expected a scalar, got shape {smoothing.shape}")
+    smooth = not (is_concrete(smoothing) and float(smoothing) == 0.0)
+    if is_concrete(smoothing) and float(smoothing) < 0:
+        raise ValueError(f"smoothing: expected a number >= 0, got {float(smoothing)}")
+
+    gyro_times, rates, g = None, jnp.zeros(batch + (0, 3), dtype), 0
+    if gyro is not None:
+        if not isinstance(gyro, tuple | list) or len(gyro) != 2:
+            raise ValueError(f"gyro: expected (gyro_times (G,), rates (..., G, 3)), got "
+                             f"{type(gyro).__name__}")
+        gyro_times = _check_times(gyro[0], "gyro[0]")
+        g = gyro_times.shape[0]
+        rates = check_last(gyro[1], 3, "gyro[1]")
+        if rates.ndim < 2 or rates.shape[-2] != g:
+            raise ValueError(f"gyro[1]: expected rates of shape (..., G, 3) with G = {g}, "
+                             f"got shape {rates.shape}")
+        try:
+            rates = jnp.broadcast_to(rates, batch + (g, 3))
+        except ValueError:
+            raise ValueError(f"gyro[1]: expected shape (..., {g}, 3) broadcasting to the "
+                             f"samples' batch {batch}, got shape {rates.shape}") from None
+        check_finite(rates, "gyro[1]")
+        _check_inside(gyro_times, knots, "gyro[0]")
+        dtype = jnp.result_type(dtype, gyro_times.dtype, rates.dtype)
+    if not smooth and t + g < k:
+        raise ValueError(f"samples: expected at least as many samples (with gyro rates) as "
+                         f"keys, {k}, to fit without smoothing, got {t} + {g}; pass "
+                         f"smoothing > 0 or fewer knots")
+
+    knots, sample_times = knots.astype(dtype), sample_times.astype(dtype)
+    quad_times = quad_weights = None
+    if smooth:
+        b = cls.breakpoints(knots)
+        h = jnp.diff(b)
+        quad_times = (b[:-1, None] + h[:, None] * jnp.asarray(_GL_U, dtype)).reshape(-1)
+        quad_weights = (h[:, None] * jnp.asarray(_GL_W, dtype)).reshape(-1)
+    problem = _Problem(
+        kind=cls, options=dict(spline_options), knots=knots, sample_times=sample_times,
+        gyro_times=None if gyro_times is None else gyro_times.astype(dtype),
+        quad_times=quad_times, quad_weights=quad_weights, loss=loss)
+    n = int(np.prod(batch))
+    keys, ok, steps, res, obj = _fit(
+        problem,
+        samples.astype(dtype).reshape(n, t, 4),
+        weights.astype(dtype).reshape(n, t),
+        rates.astype(dtype).reshape(n, g, 3),
+        sigma.astype(dtype), gyro_sigma.astype(dtype), smoothing.astype(dtype), max_steps)
+    residuals = res.reshape(batch + (t, 3))
+    return FitResult(
+        spline=cls(knots, keys.reshape(batch + (k, 4)), **spline_options),
+        converged=ok.reshape(batch),
+        num_steps=steps.reshape(batch),
+        rms=jnp.sqrt(jnp.mean(jnp.sum(residuals * residuals, axis=-1), axis=-1)),
+        residuals=residuals,
+        objective=obj.reshape(batch),
+    )

@@ -1,0 +1,232 @@
+"""rotjax.fit: recovery of known curves, invariances, robust losses, smoothing, gyro,
+gradients, and bad input. Small sizes: one compile per (class, options, shape) here, and
+the tests share them."""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import rotjax
+from rotjax import spline as S
+from rotjax.fit import _WindowedNormal, fit_spline
+
+DURATION = 2.0
+RATE = 60.0
+SIGMA = 0.02
+
+
+@functools.cache
+def _truth(dtype_name: str = "float32"):
+    """A smooth curve through keys 1 s apart (as in benchmarks/fit.py), and two tracks of
+    noisy samples of it at 60 Hz."""
+    rng = np.random.default_rng(3)
+    kt = np.arange(0, DURATION + 1e-9, 1.0)
+    keys = [np.array([1.0, 0, 0, 0])]
+    for s in rng.normal(size=(len(kt) - 1, 3)) * 0.8:
+        keys.append(np.asarray(rotjax.multiply(keys[-1], rotjax.exp(s))))
+    ts = np.arange(0, DURATION + 1e-9, 1 / RATE)
+    curve = S.QuaternionCubic(kt, np.stack(keys).astype(np.float64))
+    q = np.asarray(curve(ts), np.float64)
+    noise = rng.normal(size=(2, len(ts), 3)) * SIGMA / np.sqrt(3)
+    samples = np.asarray(rotjax.multiply(q, rotjax.exp(noise)))  # two tracks
+    return ts, q, samples
+
+
+def _knots(cls, step=0.25):
+    b = np.arange(0, DURATION + 1e-9, step)
+    return np.asarray(S.CumulativeBSpline.times_for(b)) if cls is S.CumulativeBSpline else b
+
+
+def _error(spline, ts, q):
+    return np.sqrt(np.mean(np.asarray(rotjax.angle(rotjax.multiply(
+        rotjax.conjugate(spline(ts)), jnp.asarray(q, spline.times.dtype)))) ** 2, axis=-1))
+
+
+FITTED = [c for c in S.SPLINES if c is not S.C2Spline]
+
+
+@pytest.mark.parametrize("cls", FITTED, ids=lambda c: c.__name__)
+def test_recovers_a_known_curve_from_noisy_samples(cls):
+    ts, q, samples = _truth()
+    res = fit_spline(cls, _knots(cls), ts, samples.astype(np.float32), sigma=SIGMA)
+    assert isinstance(res.spline, cls)
+    assert res.spline(ts).shape == (2, len(ts), 4)
+    assert res.converged.shape == (2,) and bool(np.all(res.converged))
+    assert res.residuals.shape == (2, len(ts), 3)
+    # the fitted curve is closer to the truth than the samples are (their RMS is SIGMA)
+    err = _error(res.spline, ts, q)
+    assert np.all(err < 0.6 * SIGMA), err
+    np.testing.assert_allclose(res.rms, SIGMA, rtol=0.25)
+
+
+def test_sign_flips_change_nothing_and_a_batch_equals_its_tracks():
+    cls = S.CumulativeBSpline
+    ts, _, samples = _truth()
+    samples = samples.astype(np.float32)
+    flipped = samples.copy()
+    rng = np.random.default_rng(0)
+    flipped[rng.random(samples.shape[:-1]) < 0.5] *= -1
+    kn = _knots(cls)
+    a = fit_spline(cls, kn, ts, samples, sigma=SIGMA)
+    b = fit_spline(cls, kn, ts, flipped, sigma=SIGMA)
+    pa, pb = a.spline(ts), b.spline(ts)
+    np.testing.assert_allclose(np.abs(np.sum(np.asarray(pa) * np.asarray(pb), -1)), 1, atol=1e-5)
+    np.testing.assert_allclose(a.rms, b.rms, rtol=1e-4)
+    one = fit_spline(cls, kn, ts, samples[1:], sigma=SIGMA)
+    np.testing.assert_allclose(np.asarray(one.spline(ts))[0], np.asarray(pa)[1], atol=1e-5)
+    np.testing.assert_array_equal(one.num_steps[0], a.num_steps[1])
+
+
+def test_robust_loss_resists_outliers():
+    cls = S.CumulativeBSpline
+    ts, q, samples = _truth()
+    rng = np.random.default_rng(1)
+    bad = samples.copy()
+    hit = rng.random(samples.shape[:-1]) < 0.05
+    rand = rng.normal(size=samples.shape)
+    bad[hit] = rand[hit] / np.linalg.norm(rand[hit], axis=-1, keepdims=True)
+    kn = _knots(cls)
+    errs = {}
+    for loss in ("l2", "huber", "cauchy"):
+        res = fit_spline(cls, kn, ts, bad.astype(np.float32), sigma=SIGMA, loss=loss)
+        assert bool(np.all(res.converged)), loss
+        errs[loss] = _error(res.spline, ts, q)
+    assert np.all(errs["cauchy"] < 0.7 * SIGMA), errs
+    assert np.all(errs["cauchy"] < 0.5 * errs["l2"]), errs
+    assert np.all(errs["huber"] < errs["l2"]), errs
+
+
+def test_smoothing_makes_a_sparse_fit_well_posed(x64):
+    cls = S.CumulativeBSpline
+    ts, q, samples = _truth()
+    kn = _knots(cls, step=0.1)  # 23 control points
+    every = slice(None, None, 12)  # 11 samples: fewer than the unknowns
+    with pytest.raises(ValueError, match="smoothing"):
+        fit_spline(cls, kn, ts[every], samples[:, every], sigma=SIGMA)
+    res = fit_spline(cls, kn, ts[every], samples[:, every], sigma=SIGMA, smoothing=1e-4)
+    assert bool(np.all(res.converged))
+    assert np.all(_error(res.spline, ts, q) < 3 * SIGMA)
+    # more smoothing, less torque
+    stiff = fit_spline(cls, kn, ts[every], samples[:, every], sigma=SIGMA, smoothing=1e-2)
+    e1 = rotjax.measure.torque_energy(res.spline, 0.0, DURATION)
+    e2 = rotjax.measure.torque_energy(stiff.spline, 0.0, DURATION)
+    assert np.all(np.asarray(e2) < np.asarray(e1))
+
+
+def test_gyro_recovers_orientation_between_sparse_samples(x64):
+    cls = S.CumulativeBSpline
+    ts, q, _ = _truth()
+    kt = np.arange(0, DURATION + 1e-9, 1.0)
+    truth = S.QuaternionCubic(kt, jnp.asarray(q[:: int(RATE)]))
+    rates = np.asarray(truth.angular_velocity(ts))  # a noiseless gyroscope
+    sparse = slice(None, None, 12)  # 11 orientations in 2 s (the smoothing test's shapes)
+    kn = _knots(cls, step=0.1)
+    without = fit_spline(cls, kn, ts[sparse], q[sparse], sigma=SIGMA, smoothing=1e-4)
+    with_gyro = fit_spline(cls, kn, ts[sparse], q[sparse], sigma=SIGMA,
+                           gyro=(ts, rates), gyro_sigma=0.01)
+    assert bool(with_gyro.converged)
+    e_with = _error(with_gyro.spline, ts, q)
+    e_without = _error(without.spline, ts, q)
+    assert e_with < 0.1 * SIGMA and e_with < 0.1 * e_without, (e_with, e_without)
+
+
+def test_gradient_with_respect_to_the_samples_matches_finite_differences(x64):
+    cls = S.CumulativeBSpline
+    ts, _, samples = _truth()
+    ts, samples = ts[::4], samples[0, ::4]
+    kn = _knots(cls, step=0.5)
+    target = jnp.asarray([0.9, 0.1, -0.2, 0.3]) / np.linalg.norm([0.9, 0.1, -0.2, 0.3])
+
+    def loss(s):
+        fitted = fit_spline(cls, kn, ts, s, sigma=SIGMA, loss="cauchy").spline
+        return jnp.sum(rotjax.distance(fitted(jnp.asarray([0.3, 1.1])), target) ** 2)
+
+    s0 = jnp.asarray(samples)
+    g = jax.grad(loss)(s0)
+    assert np.all(np.isfinite(np.asarray(g)))
+    rng = np.random.default_rng(5)
+    for _ in range(2):
+        v = jnp.asarray(rng.normal(size=s0.shape))
+        h = 1e-5
+        fd = (loss(s0 + h * v) - loss(s0 - h * v)) / (2 * h)
+        np.testing.assert_allclose(float(jnp.sum(g * v)), float(fd), rtol=1e-5, atol=1e-9)
+
+
+def test_float64_and_under_jit(x64):
+    cls = S.CatmullRom
+    ts, q, samples = _truth()
+    kn = _knots(cls)
+    res = jax.jit(lambda s: fit_spline(cls, kn, ts, s, sigma=SIGMA))(jnp.asarray(samples))
+    assert res.spline.keys.dtype == jnp.float64
+    assert bool(np.all(res.converged))
+    assert np.all(_error(res.spline, ts, q) < 0.6 * SIGMA)
+
+
+def test_windowed_normal_equations_match_a_dense_solve(x64):
+    """The forward-only band of JᵀJ + μI and Aᵀv against the dense Jacobian."""
+    from rotjax.fit import _Problem
+
+    cls = S.CatmullRom
+    ts, _, samples = _truth()
+    kn = jnp.asarray(_knots(cls))
+    ts = jnp.asarray(ts)
+    k = kn.shape[0]
+    problem = _Problem(kind=cls, options={}, knots=kn, sample_times=ts, gyro_times=None,
+                       quad_times=None, quad_weights=None, loss="cauchy")
+    base = jnp.asarray(rotjax.exp(np.random.default_rng(2).normal(size=(k, 3)) * 0.3))
+    args = (base, jnp.asarray(samples[0]), jnp.ones(len(ts)), jnp.zeros((0, 3)), SIGMA, 1.0,
+            0.0)
+    x = jnp.asarray(np.random.default_rng(4).normal(size=(k, 3)) * 0.05)
+    r, lin = jax.linearize(lambda d: problem.residuals(d, args), x)
+    mu = 0.7
+    import lineax as lx
+
+    op = lx.FunctionLinearOperator(lambda y: (lin(y), np.sqrt(mu) * y),
+                                   jax.eval_shape(lambda: x))
+    solver = _WindowedNormal(problem.windows(k), 4)
+    state = solver.init(op, {})
+    got, _, _ = solver.compute(state, (r, jnp.zeros_like(x)), {})
+    j = jax.jacfwd(lambda d: problem.residuals(d, args))(x).reshape(-1, 3 * k)
+    want = jnp.linalg.solve(j.T @ j + mu * jnp.eye(3 * k), j.T @ r.reshape(-1))
+    np.testing.assert_allclose(np.asarray(got).reshape(-1), np.asarray(want), rtol=1e-9,
+                               atol=1e-12)
+
+
+def test_bad_input_raises():
+    cls = S.CumulativeBSpline
+    ts, _, samples = _truth()
+    kn = _knots(cls)
+    s = samples[0].astype(np.float32)
+    with pytest.raises(ValueError, match="samples"):
+        fit_spline(cls, kn, ts, s[:, :3])
+    with pytest.raises(ValueError, match="samples"):
+        fit_spline(cls, kn, ts[:-1], s)
+    with pytest.raises(ValueError, match="sample_times"):
+        fit_spline(cls, kn, ts[::-1], s)
+    with pytest.raises(ValueError, match="sample_times"):
+        fit_spline(cls, kn, ts + 0.5, s)
+    with pytest.raises(ValueError, match="knots"):
+        fit_spline(cls, kn[::-1], ts, s)
+    with pytest.raises(ValueError, match="weights"):
+        fit_spline(cls, kn, ts, s, weights=np.ones(3))
+    with pytest.raises(ValueError, match="weights"):
+        fit_spline(cls, kn, ts, s, weights=-np.ones(len(ts)))
+    bad = s.copy()
+    bad[3, 1] = np.nan
+    with pytest.raises(ValueError, match="samples"):
+        fit_spline(cls, kn, ts, bad)
+    with pytest.raises(ValueError, match="loss"):
+        fit_spline(cls, kn, ts, s, loss="l1")
+    with pytest.raises(ValueError, match="sigma"):
+        fit_spline(cls, kn, ts, s, sigma=0.0)
+    with pytest.raises(ValueError, match=r"gyro\[1\]"):
+        fit_spline(cls, kn, ts, s, gyro=(ts, np.zeros((len(ts), 2))))
+    with pytest.raises(TypeError, match="cls"):
+        fit_spline(object, kn, ts, s)
+    with pytest.raises(TypeError, match="max_steps"):
+        fit_spline(cls, kn, ts, s, max_steps=2.5)
