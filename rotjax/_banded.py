@@ -31,7 +31,7 @@ import jax.numpy as jnp
 import lineax as lx
 
 from rotjax._arrays import Array
-from rotjax._matrix import _inverse
+from rotjax._matrix import _inverse, _safe_inverse
 
 __all__ = ["materialize", "band_transpose", "factor", "solve", "BlockBanded"]
 
@@ -72,10 +72,12 @@ def band_transpose(band: Array) -> Array:
     return jnp.where(inside[:, :, None, None], jnp.swapaxes(t, -1, -2), 0.0)
 
 
-def factor(band: Array) -> tuple[Array, Array, Array]:
+def factor(band: Array, safe: bool = False) -> tuple[Array, Array, Array]:
     """Block LU of a band: ``(L (n, w, b, b), U (n, w + 1, b, b), Uinv (n, b, b))`` with
     ``L[i, k] = L_{i, i − w + k}`` (unit lower, diagonal implicit), ``U[i, k] = U_{i, i + k}``
-    and ``Uinv[i] = U_{i, i}⁻¹``."""
+    and ``Uinv[i] = U_{i, i}⁻¹``. ``safe``: a pivot block singular to working precision
+    (:func:`rotjax._matrix._safe_inverse`) is inverted as the identity, so that the result
+    stays finite (and wrong) instead of inf or NaN."""
     n, p, b, _ = band.shape
     w = (p - 1) // 2
     eye = jnp.eye(b, dtype=band.dtype)
@@ -98,7 +100,7 @@ def factor(band: Array) -> tuple[Array, Array, Array]:
                     acc = acc - lrow[m] @ u_prev[m, off]
             urow.append(acc)
         urow = jnp.stack(urow)
-        uinv = _inverse(urow[0])
+        uinv = _safe_inverse(urow[0])[0] if safe else _inverse(urow[0])
         lrow = jnp.stack(lrow) if w else jnp.zeros((0, b, b), band.dtype)
         u_new = jnp.concatenate([u_prev[1:], urow[None]], axis=0)
         uinv_new = jnp.concatenate([uinv_prev[1:], uinv[None]], axis=0)
@@ -154,6 +156,9 @@ class BlockBanded(lx.AbstractLinearSolver):
     bandwidth: int = eqx.field(static=True, default=1)
     refine: int = eqx.field(static=True, default=0)
     sequential: bool = eqx.field(static=True, default=False)
+    #: Singular pivot blocks inverted as the identity (:func:`factor`): for a solve that
+    #: may meet a placeholder operator of zeros, where lineax would raise on the NaN.
+    safe: bool = eqx.field(static=True, default=False)
 
     def init(self, operator: lx.AbstractLinearOperator, options: dict[str, Any]):
         del options
@@ -162,7 +167,7 @@ class BlockBanded(lx.AbstractLinearSolver):
             raise ValueError("BlockBanded: expected a square operator on (n, b) arrays")
         n, b = struct.shape
         band = materialize(operator.mv, n, b, self.bandwidth, struct.dtype, self.sequential)
-        return band, factor(band), (operator if self.refine else None)
+        return band, factor(band, self.safe), (operator if self.refine else None)
 
     def compute(self, state, vector, options):
         del options
@@ -178,7 +183,8 @@ class BlockBanded(lx.AbstractLinearSolver):
     def transpose(self, state, options):
         band, _, operator = state
         bt = band_transpose(band)
-        return (bt, factor(bt), None if operator is None else operator.transpose()), options
+        return ((bt, factor(bt, self.safe), None if operator is None else operator.transpose()),
+                options)
 
     def conj(self, state, options):
         return state, options

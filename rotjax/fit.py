@@ -347,7 +347,7 @@ def _fit(problem: _Problem, samples, weights, rates, sigma, gyro_sigma, smoothin
         x0 = jnp.zeros((k, 3), dtype)
         sol = optx.least_squares(
             problem.residuals,
-            optx.LevenbergMarquardt(rtol=rtol, atol=atol, linear_solver=solver),
+            optx.LevenbergMarquardt(rtol=rtol, atol=atol, norm=optx.rms_norm, linear_solver=solver),
             x0,
             args,
             max_steps=max_steps,
@@ -410,7 +410,7 @@ def fit_spline(
     smoothing: ArrayLike = 0.0,
     gyro: tuple[ArrayLike, ArrayLike] | None = None,
     gyro_sigma: ArrayLike = 0.01,
-    max_steps: int = 64,
+    max_steps: int = 128,
     **spline_options,
 ) -> FitResult:
     """Fit a spline of class ``cls`` on ``knots (K,)`` to ``samples (..., T, 4)`` at

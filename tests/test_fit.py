@@ -47,13 +47,16 @@ def _error(spline, ts, q):
         rotjax.conjugate(spline(ts)), jnp.asarray(q, spline.times.dtype)))) ** 2, axis=-1))
 
 
-FITTED = [c for c in S.SPLINES if c is not S.C2Spline]
+# C2Spline without its continuation fallback (half its compile): the keys of a fit are
+# close together, where plain Newton converges.
+OPTIONS = {S.C2Spline: {"robust": False}}
 
 
-@pytest.mark.parametrize("cls", FITTED, ids=lambda c: c.__name__)
+@pytest.mark.parametrize("cls", S.SPLINES, ids=lambda c: c.__name__)
 def test_recovers_a_known_curve_from_noisy_samples(cls):
     ts, q, samples = _truth()
-    res = fit_spline(cls, _knots(cls), ts, samples.astype(np.float32), sigma=SIGMA)
+    res = fit_spline(cls, _knots(cls), ts, samples.astype(np.float32), sigma=SIGMA,
+                     **OPTIONS.get(cls, {}))
     assert isinstance(res.spline, cls)
     assert res.spline(ts).shape == (2, len(ts), 4)
     assert res.converged.shape == (2,) and bool(np.all(res.converged))

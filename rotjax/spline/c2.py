@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 
 import equinox as eqx
@@ -11,6 +12,7 @@ import lineax as lx
 import numpy as np
 import optimistix as optx
 
+from rotjax import _banded
 from rotjax._arrays import Array, ArrayLike, cross3, is_concrete, split3
 from rotjax._banded import BlockBanded
 from rotjax._lie import _exp, _jacobian, _log, _slopes
@@ -223,21 +225,56 @@ def _search(delta, h, ends, boundary, rtol, atol, max_steps, stages=STAGES):
 
 
 def _newton(y, delta, h, ends, boundary, rtol, atol, max_steps):
-    """Newton (``optimistix.root_find``) from ``y`` (None: the Euclidean start), carrying
-    the implicit adjoint: the derivatives of the root with respect to ``Δ``, ``h`` and
-    the end rates, whatever the start. Returns ``(w (K, 3), ok, residual, steps)``, the
-    residual unscaled (an angular acceleration)."""
-    fn, args, linear, w0, unfold = _problem(delta, h, ends, boundary)
-    y = w0 if y is None else y
+    """Newton (``optimistix.root_find``) from ``y`` (None: the Euclidean start) on inputs
+    held constant, then the root's derivatives with respect to ``Δ``, ``h`` and the end
+    rates attached by :func:`_implicit`, whatever the start. Returns ``(w (K, 3), ok,
+    residual, steps)``, the residual unscaled (an angular acceleration)."""
+    stop = jax.lax.stop_gradient
+    fn, args, linear, w0, unfold = _problem(stop(delta), stop(h), stop(ends), boundary)
+    y = w0 if y is None else stop(y)
     solver = optx.Newton(rtol=rtol, atol=atol, linear_solver=linear)
-    sol = optx.root_find(
-        fn, solver, y, args, max_steps=max_steps, adjoint=optx.ImplicitAdjoint(), throw=False
-    )
+    sol = optx.root_find(fn, solver, y, args, max_steps=max_steps, throw=False)
     finite = jnp.all(jnp.isfinite(sol.value))
     y = jnp.where(finite, sol.value, y)
     res = jnp.max(jnp.abs(fn(y, args))) * args[5]
     ok = finite & (sol.result == optx.RESULTS.successful) & jnp.isfinite(res)
+    y = _implicit((boundary, linear.bandwidth), y, delta, h, ends)
     return unfold(y), ok, res, sol.stats["num_steps"]
+
+
+def _equations(y, delta, h, ends, boundary):
+    fn, args, _, _, _ = _problem(delta, h, ends, boundary)
+    return fn(y, args)
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
+def _implicit(static, y, delta, h, ends):
+    """The root ``y`` of the equations ``F(y; Δ, h, ends) = 0``, returned as is, with the
+    derivative of the implicit function theorem, ``ẏ = −(∂F/∂y)⁻¹ (∂F/∂θ) θ̇``: the
+    block-banded ``∂F/∂y`` materialized by colouring and factored by
+    :mod:`rotjax._banded` with singular pivots kept finite. Written here rather than
+    through ``optimistix.ImplicitAdjoint``, whose lineax solve raises (``throw=True``,
+    fixed in its derivative rule) on a NaN: optimistix's least squares linearize their
+    residual at a placeholder of zeros before the first step, so a C2Spline inside a
+    least-squares residual (:mod:`rotjax.fit`) stopped with lineax's "non-finite input"
+    error. Linear in the tangents, so reverse mode transposes it."""
+    return y
+
+
+@_implicit.defjvp
+def _implicit_jvp(static, primals, tangents):
+    boundary, bandwidth = static
+    y, delta, h, ends = primals
+    _, d_delta, d_h, d_ends = tangents
+    y = jax.lax.stop_gradient(y)
+    _, rhs = jax.jvp(lambda d, hh, e: _equations(y, d, hh, e, boundary), (delta, h, ends),
+                     (d_delta, d_h, d_ends))
+
+    def dy(v):
+        return jax.jvp(lambda z: _equations(z, delta, h, ends, boundary), (y,), (v,))[1]
+
+    band = _banded.materialize(dy, y.shape[0], y.shape[1], bandwidth, y.dtype)
+    return y, _banded.solve(_banded.factor(band, safe=True), -rhs)
 
 
 def _tolerances(dtype) -> tuple[float, float]:

@@ -1,0 +1,205 @@
+"""Benchmark of :func:`rotjax.fit.fit_spline`: accuracy against a known truth, robustness
+to outliers, speed on real motion capture, and a hand-written Adam loop on the same
+objective.
+
+- **synthetic** (float32): the truth is a ``QuaternionCubic`` through keys 1 s apart over
+  ``--duration`` s (default 10; steps of 0.8 rad RMS per axis, seeded), sampled at 120 Hz
+  with isotropic tangent noise of RMS angle ``σ = 0.02`` rad; every class of
+  ``SPLINES`` fitted on knots every 0.1 s
+  (``CumulativeBSpline.times_for`` for the B-spline's breakpoints); printed: the fitted
+  curve's RMS angle to the truth over σ, steps, compile and solve time. Then
+  ``CumulativeBSpline`` with 3 % of the samples replaced by random rotations, for each loss.
+- **mocap**: every joint's local rotations of each CMU clip (31 joints, ~1 000 frames at
+  120 Hz, from ``$ROTJAX_MOCAP_DIR`` or ``../shared/data/mocap``), all 31 tracks in one
+  call, ``CumulativeBSpline`` with breakpoints every 0.1 s, ``loss="cauchy"``, σ = 0.01:
+  compile (first call − second), time after compile, converged tracks, per-joint RMS
+  residual (median, largest).
+- **adam**: the same objective (the first clip, the l2 loss on the same tangent
+  parameters, ``rotjax.fit``'s residuals) minimized by Adam (lr 1e-3, jitted, 100 steps a
+  call) until it is within 1e-3 relative of Levenberg–Marquardt's objective, or
+  ``--adam-steps`` steps; steps and seconds to get there.
+
+Run: ``python -m benchmarks.fit`` (a few minutes here), ``--quick`` for a 3 s synthetic
+track and no Adam.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import rotjax
+from benchmarks._timing import first_call, machine_description
+from rotjax import spline as S
+from rotjax._data import MOCAP_CLIPS, mocap_dir, read_bvh_rotations
+from rotjax.fit import _fit, _Problem, _start_keys, fit_spline
+
+SIGMA = 0.02
+
+
+def _truth(duration: float, rng: np.random.Generator):
+    kt = np.arange(0, duration + 1e-9, 1.0)
+    keys = [np.array([1.0, 0, 0, 0])]
+    for s in rng.normal(size=(len(kt) - 1, 3)) * 0.8:
+        keys.append(np.asarray(rotjax.multiply(keys[-1], rotjax.exp(s))))
+    curve = S.QuaternionCubic(kt, np.stack(keys))
+    ts = np.arange(0, duration + 1e-9, 1 / 120)
+    return ts, np.asarray(curve(ts))
+
+
+def _knots(cls, duration, step=0.1):
+    b = np.arange(0, duration + 1e-9, step)
+    return np.asarray(S.CumulativeBSpline.times_for(b)) if cls is S.CumulativeBSpline else b
+
+
+def _rms_to(spline, ts, q):
+    a = rotjax.angle(rotjax.multiply(rotjax.conjugate(spline(ts)), jnp.asarray(q, jnp.float32)))
+    return float(jnp.sqrt(jnp.mean(a**2)))
+
+
+def synthetic(duration: float) -> None:
+    rng = np.random.default_rng(0)
+    ts, q = _truth(duration, rng)
+    noise = rng.normal(size=(len(ts), 3)) * SIGMA / np.sqrt(3)
+    samples = np.asarray(rotjax.multiply(q, rotjax.exp(noise)), np.float32)
+    print(f"\nsynthetic: {duration:g} s at 120 Hz ({len(ts)} samples), noise RMS angle "
+          f"σ = {SIGMA} rad, knots every 0.1 s, float32")
+    print(f"{'class':<20} {'RMS to truth / σ':>17} {'steps':>6} {'compile s':>10} "
+          f"{'solve ms':>9}")
+    for cls in S.SPLINES:
+        kn = _knots(cls, duration)
+        comp, run, res = first_call(lambda kn=kn, cls=cls: fit_spline(
+            cls, kn, ts, samples, sigma=SIGMA).rms, )
+        res = fit_spline(cls, kn, ts, samples, sigma=SIGMA)
+        print(f"{cls.__name__:<20} {_rms_to(res.spline, ts, q) / SIGMA:17.3f} "
+              f"{int(res.num_steps):6d} {comp:10.1f} {run * 1e3:9.1f}")
+    bad = samples.copy()
+    hit = rng.random(len(ts)) < 0.03
+    r = rng.normal(size=(int(hit.sum()), 4))
+    bad[hit] = r / np.linalg.norm(r, axis=-1, keepdims=True)
+    print(f"\nthe same with {hit.mean():.1%} of the samples replaced by random rotations "
+          "(CumulativeBSpline)")
+    print(f"{'loss':<8} {'RMS to truth / σ':>17} {'steps':>6}")
+    kn = _knots(S.CumulativeBSpline, duration)
+    for loss in ("l2", "huber", "cauchy"):
+        res = fit_spline(S.CumulativeBSpline, kn, ts, bad, sigma=SIGMA, loss=loss)
+        print(f"{loss:<8} {_rms_to(res.spline, ts, q) / SIGMA:17.3f} {int(res.num_steps):6d}")
+
+
+def _clip(path):
+    _, frame_time, rots = read_bvh_rotations(path)
+    rots = np.moveaxis(rots, 1, 0).astype(np.float32)  # (B, F, 4)
+    ts = np.arange(rots.shape[1]) * frame_time
+    return ts, rots
+
+
+def mocap(adam_steps: int) -> None:
+    d = mocap_dir()
+    if not all((d / c).is_file() for c in MOCAP_CLIPS):
+        print(f"\nmocap: skipped, clips not found in {d}")
+        return
+    print("\nmocap: every joint of a clip in one call, CumulativeBSpline, breakpoints every "
+          "0.1 s, loss='cauchy', σ = 0.01 rad, float32")
+    print(f"{'clip':<22} {'tracks':>6} {'frames':>6} {'compile s':>10} {'solve s':>8} "
+          f"{'converged':>10} {'median rms':>11} {'max rms':>8}")
+    first = None
+    for clip in MOCAP_CLIPS:
+        ts, rots = _clip(d / clip)
+        b = np.arange(0, ts[-1] + 1e-9, 0.1)
+        if b[-1] < ts[-1]:
+            b = np.append(b, ts[-1])
+        kn = np.asarray(S.CumulativeBSpline.times_for(b))
+        comp, run, res = first_call(
+            lambda kn=kn, ts=ts, rots=rots: fit_spline(S.CumulativeBSpline, kn, ts, rots,
+                                                       sigma=0.01, loss="cauchy"))
+        rms = np.asarray(res.rms)
+        print(f"{clip:<22} {rots.shape[0]:6d} {rots.shape[1]:6d} {comp:10.1f} {run:8.2f} "
+              f"{int(np.sum(res.converged)):>5d}/{rots.shape[0]:<4d} {np.median(rms):11.4f} "
+              f"{rms.max():8.3f}")
+        if first is None:
+            first = (kn, ts, rots)
+    if adam_steps:
+        adam(*first, adam_steps)
+
+
+def adam(kn, ts, rots, max_steps: int) -> None:
+    """LM (l2) against Adam on the same parameters and residuals, the first clip."""
+    kn, ts, rots = (jnp.asarray(x) for x in (kn, ts, rots))
+    problem = _Problem(kind=S.CumulativeBSpline, options={}, knots=kn, sample_times=ts,
+                       gyro_times=None, quad_times=None, quad_weights=None, loss="l2")
+    n, t = rots.shape[:2]
+    w = jnp.ones((n, t))
+    sig = jnp.asarray(0.01, jnp.float32)
+    zero = jnp.asarray(0.0, jnp.float32)
+    rates = jnp.zeros((n, 0, 3))
+
+    def lm():
+        return _fit(problem, rots, w, rates, sig, sig, zero, 64)[4]
+
+    lm_comp, lm_time, lm_obj = first_call(jax.jit(lm))
+    base = _start_keys(kn, ts, rots, w)
+
+    def objective(delta):
+        def one(d, b, s):
+            r = problem.residuals(d, (b, s, jnp.ones(t), jnp.zeros((0, 3)), sig, sig, zero))
+            return jnp.sum((r / sig) ** 2)
+
+        return jnp.sum(jax.vmap(one)(delta, base, rots))
+
+    @jax.jit
+    def hundred(state):
+        def step(state, _):
+            x, m, v, i = state
+            g = jax.grad(objective)(x)
+            m = 0.9 * m + 0.1 * g
+            v = 0.999 * v + 0.001 * g * g
+            i = i + 1
+            mh = m / (1 - 0.9**i)
+            vh = v / (1 - 0.999**i)
+            return (x - 1e-3 * mh / (jnp.sqrt(vh) + 1e-8), m, v, i), None
+
+        return jax.lax.scan(step, state, None, length=100)[0]
+
+    x0 = jnp.zeros(base.shape[:-1] + (3,))
+    state = (x0, x0, x0, jnp.asarray(0.0))
+    start = time.perf_counter()
+    state = jax.block_until_ready(hundred(state))
+    adam_comp = time.perf_counter() - start
+    target = float(jnp.sum(lm_obj)) * (1 + 1e-3)
+    steps, elapsed = 100, 0.0
+    reached = float(objective(state[0])) <= target
+    while not reached and steps < max_steps:
+        start = time.perf_counter()
+        state = jax.block_until_ready(hundred(state))
+        elapsed += time.perf_counter() - start
+        steps += 100
+        reached = float(objective(state[0])) <= target
+    print(f"\nadam against Levenberg–Marquardt, the first clip, l2 loss ({n} tracks):")
+    print(f"  LM: objective {float(jnp.sum(lm_obj)):.1f}, {lm_time:.2f} s after a "
+          f"{lm_comp:.1f} s compile")
+    verdict = "reached" if reached else "not reached"
+    print(f"  Adam (lr 1e-3): within 1e-3 relative {verdict} after {steps} steps, "
+          f"{elapsed:.1f} s after compile (+ the first 100 steps with a {adam_comp:.1f} s "
+          f"compile); objective {float(objective(state[0])):.1f}; "
+          f"LM is {elapsed / lm_time if lm_time else float('nan'):.0f}x faster"
+          + ("" if reached else " at least"))
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--duration", type=float, default=10.0)
+    parser.add_argument("--adam-steps", type=int, default=20000)
+    args = parser.parse_args(argv)
+    for line in machine_description():
+        print(line)
+    synthetic(3.0 if args.quick else args.duration)
+    mocap(0 if args.quick else args.adam_steps)
+
+
+if __name__ == "__main__":
+    main()
