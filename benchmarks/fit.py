@@ -14,7 +14,7 @@ objective.
   call, ``CumulativeBSpline`` with breakpoints every 0.1 s, ``loss="cauchy"``, σ = 0.01:
   compile (first call − second), time after compile, converged tracks, per-joint RMS
   residual (median, largest).
-- **adam**: the same objective (the first clip, the l2 loss on the same tangent
+- **adam**: the same objective (the first clip, ``loss="cauchy"``, on the same tangent
   parameters, ``rotjax.fit``'s residuals) minimized by Adam (lr 1e-3, jitted, 100 steps a
   call) until it is within 1e-3 relative of Levenberg–Marquardt's objective, or
   ``--adam-steps`` steps; steps and seconds to get there.
@@ -127,10 +127,11 @@ def mocap(adam_steps: int) -> None:
 
 
 def adam(kn, ts, rots, max_steps: int) -> None:
-    """LM (l2) against Adam on the same parameters and residuals, the first clip."""
+    """LM against Adam on the same parameters and residuals (the Cauchy loss), the first
+    clip."""
     kn, ts, rots = (jnp.asarray(x) for x in (kn, ts, rots))
     problem = _Problem(kind=S.CumulativeBSpline, options={}, knots=kn, sample_times=ts,
-                       gyro_times=None, quad_times=None, quad_weights=None, loss="l2")
+                       gyro_times=None, quad_times=None, quad_weights=None, loss="cauchy")
     n, t = rots.shape[:2]
     w = jnp.ones((n, t))
     sig = jnp.asarray(0.01, jnp.float32)
@@ -138,7 +139,7 @@ def adam(kn, ts, rots, max_steps: int) -> None:
     rates = jnp.zeros((n, 0, 3))
 
     def lm():
-        return _fit(problem, rots, w, rates, sig, sig, zero, 64)[4]
+        return _fit(problem, rots, w, rates, sig, sig, zero, 128)[4]
 
     lm_comp, lm_time, lm_obj = first_call(jax.jit(lm))
     base = _start_keys(kn, ts, rots, w)
@@ -178,9 +179,15 @@ def adam(kn, ts, rots, max_steps: int) -> None:
         elapsed += time.perf_counter() - start
         steps += 100
         reached = float(objective(state[0])) <= target
-    print(f"\nadam against Levenberg–Marquardt, the first clip, l2 loss ({n} tracks):")
+    print(f"\nadam against Levenberg–Marquardt, the first clip, Cauchy loss ({n} tracks):")
     print(f"  LM: objective {float(jnp.sum(lm_obj)):.1f}, {lm_time:.2f} s after a "
-          f"{lm_comp:.1f} s compile")
+          f"{lm_comp:.1f} s compile (to convergence, or 128 steps)")
+    for cap in (16, 32):
+        _, t_cap, obj = first_call(jax.jit(
+            lambda cap=cap: _fit(problem, rots, w, rates, sig, sig, zero, cap)[4]))
+        rel = float(jnp.sum(obj)) / float(jnp.sum(lm_obj)) - 1
+        print(f"  LM capped at {cap} steps: {t_cap:.2f} s, objective {rel:+.1e} relative "
+              f"to LM's final")
     verdict = "reached" if reached else "not reached"
     print(f"  Adam (lr 1e-3): within 1e-3 relative {verdict} after {steps} steps, "
           f"{elapsed:.1f} s after compile (+ the first 100 steps with a {adam_comp:.1f} s "
@@ -194,7 +201,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--duration", type=float, default=10.0)
     parser.add_argument("--adam-steps", type=int, default=20000)
+    parser.add_argument("--adam-only", action="store_true")
     args = parser.parse_args(argv)
+    if args.adam_only:
+        ts, rots = _clip(mocap_dir() / MOCAP_CLIPS[0])
+        b = np.append(np.arange(0, ts[-1], 0.1), ts[-1])
+        adam(np.asarray(S.CumulativeBSpline.times_for(b)), ts, rots, args.adam_steps)
+        return
     for line in machine_description():
         print(line)
     synthetic(3.0 if args.quick else args.duration)

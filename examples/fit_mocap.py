@@ -5,8 +5,8 @@ All 31 joints' local rotations of ``cmu_131_01_walk.bvh`` (120 Hz, from
 ``$ROTJAX_MOCAP_DIR`` or ``../shared/data/mocap``) are fitted by
 ``rotjax.fit.fit_spline`` with a ``CumulativeBSpline`` (breakpoints every 0.1 s),
 ``loss="cauchy"``, ``σ = 0.01`` rad, in one vmapped call. The picture shows, for the
-joint ``--joint`` (default ``RThumb``, whose track has the clip's one-frame 179° flip,
-and ``LeftUpLeg``): the angular speed of the raw samples by finite differences
+joints ``--joints`` (default ``RThumb``, whose track has the clip's one-frame 179° flip,
+and ``LeftHip``): the angular speed of the raw samples by finite differences
 (``|log(q_i* q_{i+1})| / Δt``: noisy, and a spike at the glitch) against the fitted
 curve's ``|ω(t)|`` from autodiff (``spline.angular_velocity``), and the per-joint RMS
 residual of the fit.
@@ -41,7 +41,7 @@ CLIP = "cmu_131_01_walk.bvh"
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=Path(__file__).with_suffix(".png"))
-    parser.add_argument("--joints", nargs="+", default=["RThumb", "LeftUpLeg"])
+    parser.add_argument("--joints", nargs="+", default=["RThumb", "LeftHip"])
     parser.add_argument("--frames", type=int, default=None, help="first frames only")
     args = parser.parse_args(argv)
     path = mocap_dir() / CLIP
