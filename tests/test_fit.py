@@ -80,9 +80,11 @@ def test_sign_flips_change_nothing_and_a_batch_equals_its_tracks():
     pa, pb = a.spline(ts), b.spline(ts)
     np.testing.assert_allclose(np.abs(np.sum(np.asarray(pa) * np.asarray(pb), -1)), 1, atol=1e-5)
     np.testing.assert_allclose(a.rms, b.rms, rtol=1e-4)
-    one = fit_spline(cls, kn, ts, samples[1:], sigma=SIGMA)
-    np.testing.assert_allclose(np.asarray(one.spline(ts))[0], np.asarray(pa)[1], atol=1e-5)
-    np.testing.assert_array_equal(one.num_steps[0], a.num_steps[1])
+    # tracks do not interact: the second track fitted beside a copy of itself (the same
+    # batch shape, so the same compiled fit) equals the second track of the first batch
+    pair = fit_spline(cls, kn, ts, samples[[1, 1]], sigma=SIGMA)
+    np.testing.assert_allclose(np.asarray(pair.spline(ts))[0], np.asarray(pa)[1], atol=1e-5)
+    np.testing.assert_array_equal(pair.num_steps[0], a.num_steps[1])
 
 
 def test_robust_loss_resists_outliers():
@@ -95,13 +97,30 @@ def test_robust_loss_resists_outliers():
     bad[hit] = rand[hit] / np.linalg.norm(rand[hit], axis=-1, keepdims=True)
     kn = _knots(cls)
     errs = {}
-    for loss in ("l2", "huber", "cauchy"):
+    for loss in ("l2", "cauchy"):  # huber: benchmarks/fit.py, and its ρ below
         res = fit_spline(cls, kn, ts, bad.astype(np.float32), sigma=SIGMA, loss=loss)
         assert bool(np.all(res.converged)), loss
         errs[loss] = _error(res.spline, ts, q)
     assert np.all(errs["cauchy"] < 0.7 * SIGMA), errs
     assert np.all(errs["cauchy"] < 0.5 * errs["l2"]), errs
-    assert np.all(errs["huber"] < errs["l2"]), errs
+
+
+@pytest.mark.parametrize("loss", ["l2", "huber", "cauchy"])
+def test_robust_residual_squares_to_the_loss(loss, x64, debug_nans):
+    """``|r̃|² = ρ(|r|²)``, and ``r̃`` is smooth with finite derivatives at ``r = 0``
+    and across the series switch."""
+    from rotjax.fit import _robust
+
+    rho = {"l2": lambda s: s, "huber": lambda s: np.where(s <= 1, s, 2 * np.sqrt(s) - 1),
+           "cauchy": np.log1p}[loss]
+    r = np.array([[0.0, 0, 0], [1e-3, 0, 0], [0.05, 0.02, 0.0], [0.7, 0.1, 0.3],
+                  [1.0, 0, 0], [3.0, -4.0, 0.0], [30.0, 0, 0]])
+    out = np.asarray(_robust(jnp.asarray(r), loss))
+    np.testing.assert_allclose(np.sum(out**2, -1), rho(np.sum(r**2, -1)), rtol=1e-12,
+                               atol=1e-300)
+    jac = jax.vmap(jax.jacfwd(lambda v: _robust(v, loss)))(jnp.asarray(r))
+    assert np.all(np.isfinite(np.asarray(jac)))
+    np.testing.assert_allclose(np.asarray(jac[0]), np.eye(3), atol=1e-15)
 
 
 def test_smoothing_makes_a_sparse_fit_well_posed(x64):
@@ -112,6 +131,7 @@ def test_smoothing_makes_a_sparse_fit_well_posed(x64):
     with pytest.raises(ValueError, match="smoothing"):
         fit_spline(cls, kn, ts[every], samples[:, every], sigma=SIGMA)
     res = fit_spline(cls, kn, ts[every], samples[:, every], sigma=SIGMA, smoothing=1e-4)
+    assert res.spline.keys.dtype == jnp.float64
     assert bool(np.all(res.converged))
     assert np.all(_error(res.spline, ts, q) < 3 * SIGMA)
     # more smoothing, less torque
@@ -150,7 +170,8 @@ def test_gradient_with_respect_to_the_samples_matches_finite_differences(x64):
         return jnp.sum(rotjax.distance(fitted(jnp.asarray([0.3, 1.1])), target) ** 2)
 
     s0 = jnp.asarray(samples)
-    g = jax.grad(loss)(s0)
+    value, g = jax.jit(jax.value_and_grad(loss))(s0)  # float64, under jit
+    np.testing.assert_allclose(float(value), float(loss(s0)), rtol=1e-10)
     assert np.all(np.isfinite(np.asarray(g)))
     rng = np.random.default_rng(5)
     for _ in range(2):
@@ -158,16 +179,6 @@ def test_gradient_with_respect_to_the_samples_matches_finite_differences(x64):
         h = 1e-5
         fd = (loss(s0 + h * v) - loss(s0 - h * v)) / (2 * h)
         np.testing.assert_allclose(float(jnp.sum(g * v)), float(fd), rtol=1e-5, atol=1e-9)
-
-
-def test_float64_and_under_jit(x64):
-    cls = S.CatmullRom
-    ts, q, samples = _truth()
-    kn = _knots(cls)
-    res = jax.jit(lambda s: fit_spline(cls, kn, ts, s, sigma=SIGMA))(jnp.asarray(samples))
-    assert res.spline.keys.dtype == jnp.float64
-    assert bool(np.all(res.converged))
-    assert np.all(_error(res.spline, ts, q) < 0.6 * SIGMA)
 
 
 def test_windowed_normal_equations_match_a_dense_solve(x64):
@@ -185,19 +196,22 @@ def test_windowed_normal_equations_match_a_dense_solve(x64):
     args = (base, jnp.asarray(samples[0]), jnp.ones(len(ts)), jnp.zeros((0, 3)), SIGMA, 1.0,
             0.0)
     x = jnp.asarray(np.random.default_rng(4).normal(size=(k, 3)) * 0.05)
-    r, lin = jax.linearize(lambda d: problem.residuals(d, args), x)
     mu = 0.7
     import lineax as lx
 
-    op = lx.FunctionLinearOperator(lambda y: (lin(y), np.sqrt(mu) * y),
-                                   jax.eval_shape(lambda: x))
-    solver = _WindowedNormal(problem.windows(k), 4)
-    state = solver.init(op, {})
-    got, _, _ = solver.compute(state, (r, jnp.zeros_like(x)), {})
-    j = jax.jacfwd(lambda d: problem.residuals(d, args))(x).reshape(-1, 3 * k)
-    want = jnp.linalg.solve(j.T @ j + mu * jnp.eye(3 * k), j.T @ r.reshape(-1))
-    np.testing.assert_allclose(np.asarray(got).reshape(-1), np.asarray(want), rtol=1e-9,
-                               atol=1e-12)
+    @jax.jit  # one compile, not one per operation
+    def both(x):
+        r, lin = jax.linearize(lambda d: problem.residuals(d, args), x)
+        op = lx.FunctionLinearOperator(lambda y: (lin(y), np.sqrt(mu) * y),
+                                       jax.eval_shape(lambda: x))
+        solver = _WindowedNormal(problem.windows(k), 4)
+        got, _, _ = solver.compute(solver.init(op, {}), (r, jnp.zeros_like(x)), {})
+        j = jax.jacfwd(lambda d: problem.residuals(d, args))(x).reshape(-1, 3 * k)
+        want = jnp.linalg.solve(j.T @ j + mu * jnp.eye(3 * k), j.T @ r.reshape(-1))
+        return got.reshape(-1), want
+
+    got, want = both(x)
+    np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-9, atol=1e-12)
 
 
 def test_bad_input_raises():
