@@ -34,20 +34,23 @@ iterations from the nearest sample: a lone glitch among the samples of a window 
 eigenvalue of at most its weight) does not move it. The start carries no gradient (the
 optimum does not depend on the chart).
 
-Solve. Levenberg–Marquardt (``optimistix.least_squares``), each damped step through the
-normal equations ``(JᵀJ + μI) Δ = −Jᵀr``. A sample touches only the keys of its segment,
-so ``JᵀJ`` is block banded in the keys (``3 × 3`` blocks, half-bandwidth ``key_support −
-1`` = 3 for the local classes ``CatmullRom``, ``Squad``, ``CumulativeBSpline``): it is
-materialized by colouring with ``(2w + 1)·3`` products of ``JᵀJ`` and factored by the
-block-banded LU of :mod:`rotjax._banded`, ``O(K)`` a step; no Jacobian of all samples ×
-all keys is formed. The globally coupled classes (``C2Spline``, ``QuaternionCubic``,
+Solve. Levenberg–Marquardt (``optimistix.least_squares``, its convergence test on the RMS
+norm, every residual scaled by ``sigma`` so that both of its tolerances are in radians),
+each damped step through the normal equations ``(JᵀJ + μI) Δ = −Jᵀr``. A sample touches
+only the keys of its segment, so ``JᵀJ`` is block banded in the keys (``3 × 3`` blocks,
+half-bandwidth ``key_support − 1`` = 3 for the local classes ``CatmullRom``, ``Squad``,
+``CumulativeBSpline``): :class:`_WindowedNormal` reads ``J`` by colouring with
+``key_support · 3`` forward-mode products, sums the band and ``Jᵀr`` from each row's
+window of keys, and factors it by the block-banded LU of :mod:`rotjax._banded`, ``O(K)``
+a step; no Jacobian of all samples × all keys is formed, and no reverse-mode pass (see
+its docstring for why). The globally coupled classes (``C2Spline``, ``QuaternionCubic``,
 ``ExpMapSpline``: every key moves every segment through a tridiagonal solve, with
 influence decaying like ``(2 − √3)^d ≈ 0.27^d`` over ``d`` knots) get the band of width
 ``w = 4`` as a preconditioner and iterative refinement to the exact step
-(:class:`~rotjax._banded.BlockBanded` ``refine``); a spline of at most nine keys is
-materialized whole. The fit is differentiable in the samples, weights and rates by
-implicit differentiation of the optimum (``optimistix.ImplicitAdjoint``, the same banded
-solver on the Hessian).
+(:class:`_DampedNormal`, :class:`~rotjax._banded.BlockBanded` ``refine``); a spline of at
+most nine keys is materialized whole. The fit is differentiable in the samples, weights
+and rates by implicit differentiation of the optimum (``optimistix.ImplicitAdjoint``, the
+band of the Hessian, refined likewise for the global classes).
 """
 
 from __future__ import annotations
@@ -73,8 +76,10 @@ __all__ = ["fit_spline", "FitResult", "LOSSES"]
 LOSSES = ("l2", "huber", "cauchy")
 
 #: Half-bandwidth (in keys) of the banded preconditioner of the globally coupled classes,
-#: and the refinement steps by dtype bits (the contraction measured on them: about 0.02 a
-#: step, tests/test_fit.py).
+#: and the refinement steps by dtype bits, chosen for an assumed contraction of about 0.02
+#: a step (the influence ``0.27^d`` beyond the band); measured once: a float32
+#: QuaternionCubic step (103 keys, 1 201 samples, largest component 2.5e-2) agreed with a
+#: dense solve to 3e-9, at μ from 1e-3 to 1e3.
 _GLOBAL_BANDWIDTH = 4
 _REFINE = {32: 4, 64: 8}
 #: Power iterations of the start keys.
