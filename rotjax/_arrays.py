@@ -202,6 +202,19 @@ def check_finite(x: Array, name: str) -> None:
         )
 
 
+def check_increasing(x: Array, name: str) -> None:
+    """On concrete values, raise ValueError unless the 1-D ``x`` is strictly increasing,
+    naming the argument and the first pair out of order."""
+    if not is_concrete(x):
+        return
+    v = np.asarray(x)
+    d = np.diff(v)
+    if not np.all(d > 0):
+        i = int(np.argmax(~(d > 0)))
+        raise ValueError(f"{name}: expected strictly increasing values, got {name}[{i}] = "
+                         f"{v[i]} >= {name}[{i + 1}] = {v[i + 1]}")
+
+
 def safe_div(num: Array, den: Array) -> Array:
     """``num / den`` with 0 where ``den == 0``, and finite derivatives there."""
     zero = den == 0

@@ -33,26 +33,26 @@ import lineax as lx
 from rotjax._arrays import Array
 from rotjax._matrix import _inverse, _safe_inverse
 
-__all__ = ["materialize", "band_transpose", "factor", "solve", "BlockBanded"]
+__all__ = ["probes", "materialize", "band_transpose", "factor", "solve", "BlockBanded"]
 
 
-def materialize(mv, n: int, b: int, w: int, dtype, sequential: bool = False) -> Array:
-    """``band (n, 2w + 1, b, b)`` of the linear map ``mv: (n, b) -> (n, b)``, known to be
-    block-banded with half-bandwidth ``w``, from ``(2w + 1) b`` products (module
-    docstring): batched by ``vmap``, or one after another (``sequential``, a ``lax.map``)
-    where batching the products makes XLA:CPU fuse them badly."""
-    p = 2 * w + 1
-    blocks = jnp.arange(n)
-    colour = blocks % p
-    # probes[c, j] = Σ_{i ≡ c} e_{i, j}
-    probes = (colour[None, None, :, None] == jnp.arange(p)[:, None, None, None]) & (
+def probes(n: int, b: int, p: int, dtype) -> Array:
+    """The colouring's probes ``(p, b, n, b)``: ``probes[c, j] = Σ_{i ≡ c (mod p)} e_{i, j}``,
+    the sum of the unit vectors of component ``j`` over the blocks of colour ``c``."""
+    colour = jnp.arange(n) % p
+    out = (colour[None, None, :, None] == jnp.arange(p)[:, None, None, None]) & (
         jnp.arange(b)[None, :, None, None] == jnp.arange(b)[None, None, None, :]
     )
-    probes = probes.astype(dtype)  # (p, b, n, b)
-    if sequential:
-        ys = jax.lax.map(mv, probes.reshape((p * b, n, b))).reshape((p, b, n, b))
-    else:
-        ys = jax.vmap(jax.vmap(mv))(probes)  # (p, j, n rows, b out)
+    return out.astype(dtype)
+
+
+def materialize(mv, n: int, b: int, w: int, dtype) -> Array:
+    """``band (n, 2w + 1, b, b)`` of the linear map ``mv: (n, b) -> (n, b)``, known to be
+    block-banded with half-bandwidth ``w``, from ``(2w + 1) b`` products (module
+    docstring)."""
+    p = 2 * w + 1
+    blocks = jnp.arange(n)
+    ys = jax.vmap(jax.vmap(mv))(probes(n, b, p, dtype))  # (p, j, n rows, b out)
     d = jnp.arange(p)
     cols = blocks[:, None] + d[None, :] - w  # (n, p): column block of band[r, d]
     c = cols % p
@@ -155,7 +155,6 @@ class BlockBanded(lx.AbstractLinearSolver):
 
     bandwidth: int = eqx.field(static=True, default=1)
     refine: int = eqx.field(static=True, default=0)
-    sequential: bool = eqx.field(static=True, default=False)
     #: Singular pivot blocks inverted as the identity (:func:`factor`): for a solve that
     #: may meet a placeholder operator of zeros, where lineax would raise on the NaN.
     safe: bool = eqx.field(static=True, default=False)
@@ -166,7 +165,7 @@ class BlockBanded(lx.AbstractLinearSolver):
         if struct.shape != operator.out_structure().shape or len(struct.shape) != 2:
             raise ValueError("BlockBanded: expected a square operator on (n, b) arrays")
         n, b = struct.shape
-        band = materialize(operator.mv, n, b, self.bandwidth, struct.dtype, self.sequential)
+        band = materialize(operator.mv, n, b, self.bandwidth, struct.dtype)
         return band, factor(band, self.safe), (operator if self.refine else None)
 
     def compute(self, state, vector, options):

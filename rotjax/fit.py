@@ -65,7 +65,15 @@ import numpy as np
 import optimistix as optx
 
 from rotjax import _banded
-from rotjax._arrays import Array, ArrayLike, as_float_array, check_finite, check_last, is_concrete
+from rotjax._arrays import (
+    Array,
+    ArrayLike,
+    as_float_array,
+    check_finite,
+    check_increasing,
+    check_last,
+    is_concrete,
+)
 from rotjax._banded import BlockBanded
 from rotjax._lie import _exp, _log
 from rotjax._quat import _conj, _mul, _normalize
@@ -129,11 +137,6 @@ def _robust(r: Array, loss: str) -> Array:
     ratio = jnp.where(small, 1.0 - s * (0.5 - s * (1.0 / 3.0 - 0.25 * s)),
                       jnp.log1p(s_safe) / s_safe)
     return r * jnp.sqrt(ratio)
-
-
-def _rho(r: Array, loss: str) -> Array:
-    rr = _robust(r, loss)
-    return jnp.sum(rr * rr, axis=-1)
 
 
 def _start_keys(knots: Array, sample_times: Array, samples: Array, weights: Array) -> Array:
@@ -216,7 +219,22 @@ def _cap(sqrt_mu: Array) -> Array:
     return jnp.minimum(sqrt_mu, float(jnp.finfo(sqrt_mu.dtype).max) ** 0.5 / 4)
 
 
-class _DampedNormal(lx.AbstractLinearSolver):
+class _LeastSquaresStep(lx.AbstractLinearSolver):
+    """Base of the two step solvers below: they solve optimistix's damped least-squares
+    step ``min |A x − v|`` and nothing else (no transpose: the implicit adjoint has its
+    own solver)."""
+
+    def transpose(self, state, options):
+        raise NotImplementedError(f"{type(self).__name__} solves least-squares steps only")
+
+    def conj(self, state, options):
+        return state, options
+
+    def assume_full_rank(self) -> bool:
+        return True
+
+
+class _DampedNormal(_LeastSquaresStep):
     """The damped least-squares step for optimistix's ``A = [J; √μ I]`` through the normal
     equations ``(JᵀJ + μI) x = Aᵀv``, with ``μ`` capped (:func:`_cap`) and the square
     solve by ``inner`` (a :class:`~rotjax._banded.BlockBanded`): the general path, for
@@ -243,17 +261,9 @@ class _DampedNormal(lx.AbstractLinearSolver):
         rhs = at.mv((v1, jnp.zeros_like(v2))) + sqrt_mu * v2
         return self.inner.compute(inner, rhs, options)
 
-    def transpose(self, state, options):
-        raise NotImplementedError("_DampedNormal solves least-squares steps only")
-
-    def conj(self, state, options):
-        return state, options
-
-    def assume_full_rank(self) -> bool:
-        return True
 
 
-class _WindowedNormal(lx.AbstractLinearSolver):
+class _WindowedNormal(_LeastSquaresStep):
     """The damped least-squares step ``min |A x − v|`` for optimistix's operator ``A = [J;
     √μ I]`` when every residual row ``n`` (a 3-vector) depends only on the ``width`` keys
     from ``windows[n]`` on: forward-mode products only.
@@ -275,10 +285,7 @@ class _WindowedNormal(lx.AbstractLinearSolver):
         del options
         k, b = operator.in_structure().shape
         w = self.width
-        colour = jnp.arange(k) % w
-        probes = ((colour[None, None, :, None] == jnp.arange(w)[:, None, None, None])
-                  & (jnp.arange(b)[None, :, None, None] == jnp.arange(b)[None, None, None, :]))
-        probes = probes.astype(operator.in_structure().dtype)  # (w, 3, K, 3)
+        probes = _banded.probes(k, b, w, operator.in_structure().dtype)  # (w, 3, K, 3)
         jr, damp = jax.vmap(jax.vmap(operator.mv))(probes)  # (w, 3, R, 3), (w, 3, K, 3)
         sqrt_mu = _cap(damp[0, 0, 0, 0])
         rows = jnp.arange(self.windows.shape[0])
@@ -306,14 +313,6 @@ class _WindowedNormal(lx.AbstractLinearSolver):
                                   num_segments=k) + sqrt_mu * v2
         return _banded.solve(factors, atv), lx.RESULTS.successful, {}
 
-    def transpose(self, state, options):
-        raise NotImplementedError("_WindowedNormal solves least-squares steps only")
-
-    def conj(self, state, options):
-        return state, options
-
-    def assume_full_rank(self) -> bool:
-        return True
 
 
 def _solvers(problem: _Problem, k: int, dtype) -> tuple[lx.AbstractLinearSolver, BlockBanded]:
@@ -376,13 +375,7 @@ def _check_times(x: ArrayLike, name: str) -> Array:
     if x.ndim != 1:
         raise ValueError(f"{name}: expected shape (n,), got shape {x.shape}")
     check_finite(x, name)
-    if is_concrete(x) and x.shape[0] > 1:
-        v = np.asarray(x)
-        d = np.diff(v)
-        if not np.all(d > 0):
-            i = int(np.argmax(~(d > 0)))
-            raise ValueError(f"{name}: expected strictly increasing values, got {name}[{i}] "
-                             f"= {v[i]} >= {name}[{i + 1}] = {v[i + 1]}")
+    check_increasing(x, name)
     return x
 
 

@@ -30,7 +30,16 @@ import jax.numpy as jnp
 import numpy as np
 
 from rotjax import _checking
-from rotjax._arrays import Array, ArrayLike, as_float_array, check_last, is_concrete, promote
+from rotjax._arrays import (
+    Array,
+    ArrayLike,
+    as_float_array,
+    check_finite,
+    check_increasing,
+    check_last,
+    is_concrete,
+    promote,
+)
 from rotjax._kinematics import _check_frame, rates
 from rotjax._neighbors import _unflip
 from rotjax._quat import _normalize, _rotate
@@ -64,16 +73,8 @@ def check_knots(
             f"times: expected one time per key, {k} for keys of shape {keys.shape}, "
             f"got {times.shape[0]}"
         )
-    if is_concrete(times):
-        tv = np.asarray(times)
-        if not np.all(np.isfinite(tv)):
-            raise ValueError(f"times: expected finite values, got {tv}")
-        if not np.all(np.diff(tv) > 0):
-            bad = int(np.argmax(~(np.diff(tv) > 0)))
-            raise ValueError(
-                f"times: expected strictly increasing values, got times[{bad}] = {tv[bad]} "
-                f">= times[{bad + 1}] = {tv[bad + 1]}"
-            )
+    check_finite(times, "times")
+    check_increasing(times, "times")
     if _checking.active():
         times = _checking.increasing(times, "times")
     # NumPy, not jnp: under an outer jit, jnp would stage even a constant's check.
