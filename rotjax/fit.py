@@ -275,8 +275,8 @@ class _WindowedNormal(_LeastSquaresStep):
     half-bandwidth ``width − 1`` and factored by :func:`rotjax._banded.factor`, and
     ``Aᵀv = Jᵀ v₁ + √μ v₂`` is formed from the same blocks. No transposed (reverse-mode)
     pass: on XLA:CPU the transposes of the spline code fused into kernels that recompute
-    their operands, about 70× the cost of the forward products here (measured: 1.2 s
-    against 17 ms a step, 1 201 samples)."""
+    their operands, about 70× the cost of the forward products here (profiled once while
+    building this, not by a benchmark: 1.2 s against 17 ms a step, 1 201 samples)."""
 
     windows: Array
     width: int = eqx.field(static=True)

@@ -123,7 +123,7 @@ class CumulativeBSpline(AbstractSpline):
         # The three increments of each sample gathered and exponentiated in one call:
         # three separate exp calls chained by products made XLA:CPU duplicate their
         # trigonometry in the derivatives (a Jacobian-transpose product 11× slower,
-        # measured in benchmarks/fit.py's setting: 34 ms against 3 ms, 1 201 samples).
+        # profiled once on 1 201 samples and 103 keys: 34 ms against 3 ms).
         w = jnp.take(self.increments, idx[:, None] + np.arange(3), axis=-2)  # (..., T, 3, 3)
         e = _exp(w * bt[:, :, None])
         for c in range(3):
