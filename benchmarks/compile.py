@@ -11,14 +11,23 @@ process. Targets (the house-and-debts issue): ``C2Spline`` ≤ 2 s, a torque-min
 ≤ 5 s per shape, the ``from_6d`` loss no slower than the hand-written one, the audit
 ≤ 30 s.
 
-Run: ``python -m benchmarks.compile`` (about a minute), ``--audit`` to add the main job.
+``--xla`` runs all of it twice, each in a fresh process, with XLA:CPU's default (MLIR)
+fusion emitters and with its classic ones (:func:`rotjax.fast_cpu_compile`, which
+``rotjax audit`` and the test suite use), and prints compile and call times side by side.
+
+Run: ``python -m benchmarks.compile`` (about two minutes), ``--audit`` to add the main
+job, ``--xla`` for the comparison (twice as long).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import math
+import os
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 
@@ -27,32 +36,30 @@ import jax.numpy as jnp
 import numpy as np
 
 import rotjax as rj
-from benchmarks._timing import machine_description, markdown_table
+from benchmarks._timing import first_call, machine_description, markdown_table
 from rotjax import _data, measure
 from rotjax import spline as sp
+from rotjax._compile import _FLAG_NAME, FAST_CPU_COMPILE_FLAG, _jaxlib_knows
+from rotjax.fit import fit_spline
 
 N = 1024  # batch of rotations
 K = 20  # keys a spline track
 TRACKS = 16
 
 
-def _jit_times(fn: Callable, *args) -> tuple[float, float]:
+def _jit_times(fn: Callable, *args) -> tuple[float, float, float]:
+    """``(trace + lower, XLA compile, best of 3 calls)`` in seconds of ``jax.jit(fn)``."""
     start = time.perf_counter()
     lowered = jax.jit(fn).lower(*args)
     mid = time.perf_counter()
-    lowered.compile()
-    return mid - start, time.perf_counter() - mid
-
-
-def _first_call(fn: Callable, *args) -> tuple[float, float]:
-    """``(first call − second call, second call)`` in seconds."""
-    start = time.perf_counter()
-    jax.block_until_ready(fn(*args))
-    first = time.perf_counter() - start
-    start = time.perf_counter()
-    jax.block_until_ready(fn(*args))
-    second = time.perf_counter() - start
-    return first - second, second
+    compiled = lowered.compile()
+    end = time.perf_counter()
+    run = math.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        jax.block_until_ready(compiled(*args))
+        run = min(run, time.perf_counter() - t0)
+    return mid - start, end - mid, run
 
 
 def gram_schmidt_loss(x, q):
@@ -71,11 +78,9 @@ def rotjax_loss(x, q):
     return jnp.mean(rj.distance(rj.from_6d(x), q))
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--audit", action="store_true", help="also time `rotjax audit`")
-    args = parser.parse_args(argv)
-
+def measure_all(audit: bool) -> list[dict]:
+    """One row a public entry point: ``name``, ``lower`` (trace + lower, s; ``None`` for
+    the eager ones), ``compile`` (s) and ``run`` (a call after compile, s)."""
     key = jax.random.key(0)
     q = rj.random(key, (N,))
     p = rj.random(jax.random.key(1), (N,))
@@ -86,12 +91,13 @@ def main(argv: list[str] | None = None) -> int:
     qs = rj.random(key, (N, 5))
     w = jnp.ones((N, 5))
 
-    print("# rotjax compile times\n")
-    for line in machine_description():
-        print(f"- {line}")
-    print(f"- shapes: {N} rotations; splines {TRACKS} tracks × {K} keys; float32\n")
-
     rows = []
+
+    def row(name, lower, comp, run):
+        rows.append({"name": name, "lower": lower, "compile": comp, "run": run})
+        print(f"{name}: {comp + (lower or 0.0):.2f} s (then {run * 1e3:.2f} ms)",
+              file=sys.stderr, flush=True)
+
     jitted = [
         ("multiply", rj.multiply, (p, q)),
         ("rotate", rj.rotate, (q, v)),
@@ -113,39 +119,111 @@ def main(argv: list[str] | None = None) -> int:
          (t[:16],)),
     ]
     for name, fn, a in jitted:
-        lower, comp = _jit_times(fn, *a)
-        rows.append([name, f"{lower:.2f} s", f"{comp:.2f} s", f"{lower + comp:.2f} s"])
-        print(" | ".join(rows[-1]), flush=True)
+        row(name, *_jit_times(fn, *a))
 
     rng = np.random.default_rng(0)
     times = _data.uneven_times(rng, K)
     keys = jnp.asarray(_data.random_walk(rng, (TRACKS,), K, 10.0, 90.0), jnp.float32)
     for cls in sp.SPLINES:
-        comp, run = _first_call(lambda c=cls: c(times, keys))
-        rows.append([f"{cls.__name__}(times, keys), eager", "", f"{comp:.2f} s",
-                     f"{comp:.2f} s (then {run * 1e3:.1f} ms)"])
-        print(" | ".join(rows[-1]), flush=True)
+        comp, run, _ = first_call(lambda c=cls: c(times, keys))
+        row(f"{cls.__name__}(times, keys), eager", None, comp, run)
     s = sp.CatmullRom(times, keys)
     ts = jnp.linspace(float(times[0]), float(times[-1]), 1000)
-    lower, comp = _jit_times(lambda spl, u: spl(u), s, ts)
-    rows.append(["spline evaluation (CatmullRom, 1000 t)", f"{lower:.2f} s", f"{comp:.2f} s",
-                 f"{lower + comp:.2f} s"])
+    row("spline evaluation (CatmullRom, 1000 t)", *_jit_times(lambda spl, u: spl(u), s, ts))
+    samples = s(ts)
+    for cls in (sp.CatmullRom, sp.ExpMapSpline):
+        comp, run, _ = first_call(lambda c=cls: fit_spline(c, times, ts, samples, sigma=0.01))
+        row(f"fit_spline({cls.__name__}, {TRACKS} tracks × 1000 samples), eager", None, comp,
+            run)
     with jax.enable_x64(True):
         k60 = _data.random_walk(np.random.default_rng(1), (8,), 60, 20.0, 120.0)
         t60 = _data.uneven_times(np.random.default_rng(1), 60)
-        comp, run = _first_call(lambda: sp.torque_minimal_spline(t60, k60, 32))
-        rows.append(["torque_minimal_spline 8 × 60 keys × 32 samples (float64), eager", "",
-                     f"{comp:.2f} s", f"{comp:.2f} s (then {run:.2f} s)"])
-        print(" | ".join(rows[-1]), flush=True)
-    print()
-    print(markdown_table(["entry point", "trace + lower", "compile", "total"], rows))
-
-    if args.audit:
+        comp, run, _ = first_call(lambda: sp.torque_minimal_spline(t60, k60, 32))
+        row("torque_minimal_spline 8 × 60 keys × 32 samples (float64), eager", None, comp, run)
+    if audit:
         start = time.perf_counter()
         subprocess.run([sys.executable, "-m", "rotjax", "audit"], check=True,
                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        print(f"\n`rotjax audit` (fresh process, spline section included): "
-              f"{time.perf_counter() - start:.1f} s")
+        row("`rotjax audit` (fresh process, spline section included)", None,
+            time.perf_counter() - start, 0.0)
+    return rows
+
+
+def _seconds(x: float | None) -> str:
+    return "" if x is None else f"{x:.2f} s"
+
+
+def _run_time(x: float) -> str:
+    return "" if x == 0.0 else (f"{x * 1e3:.2f} ms" if x < 1 else f"{x:.2f} s")
+
+
+def _emitter_env(use_fusion_emitters: bool) -> dict[str, str]:
+    env = dict(os.environ)
+    flags = [f for f in env.get("XLA_FLAGS", "").split() if _FLAG_NAME not in f]
+    flags.append(f"--{_FLAG_NAME}={str(use_fusion_emitters).lower()}")
+    env["XLA_FLAGS"] = " ".join(flags)
+    env["ROTJAX_XLA_DEFAULTS"] = "1"
+    return env
+
+
+def compare_emitters(audit: bool) -> int:
+    """The whole measurement twice, each in a fresh process: XLA:CPU's default (MLIR)
+    fusion emitters and its classic ones (:func:`rotjax.fast_cpu_compile`), side by side."""
+    if not _jaxlib_knows(_FLAG_NAME):
+        print(f"this jaxlib has no XLA flag {_FLAG_NAME}: nothing to compare", file=sys.stderr)
+        return 2
+    results = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for fusion in (True, False):
+            path = os.path.join(tmp, f"{fusion}.json")
+            cmd = [sys.executable, "-m", "benchmarks.compile", "--rows-json", path]
+            subprocess.run(cmd + (["--audit"] if audit else []), check=True,
+                           env=_emitter_env(fusion), stdout=subprocess.DEVNULL)
+            with open(path) as f:
+                results.append(json.load(f))
+    table = []
+    totals = [0.0, 0.0]
+    for a, b in zip(*results, strict=True):
+        ca, cb = a["compile"] + (a["lower"] or 0.0), b["compile"] + (b["lower"] or 0.0)
+        totals[0] += ca
+        totals[1] += cb
+        runs = f"{b['run'] / a['run']:.2f}" if a["run"] > 0 else ""
+        table.append([a["name"], _seconds(ca), _seconds(cb), f"{cb / ca:.2f}",
+                      _run_time(a["run"]), _run_time(b["run"]), runs])
+    table.append(["all of the above", _seconds(totals[0]), _seconds(totals[1]),
+                  f"{totals[1] / totals[0]:.2f}", "", "", ""])
+    print(markdown_table(
+        ["entry point", "compile, default emitters", f"compile, {FAST_CPU_COMPILE_FLAG}",
+         "ratio", "call, default", "call, classic", "ratio"], table))
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--audit", action="store_true", help="also time `rotjax audit`")
+    parser.add_argument("--xla", action="store_true",
+                        help="run it all twice in fresh processes, with XLA:CPU's default "
+                        "and its classic fusion emitters (rotjax.fast_cpu_compile), and "
+                        "print the two side by side")
+    parser.add_argument("--rows-json", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+
+    print("# rotjax compile times\n")
+    for line in machine_description():
+        print(f"- {line}")
+    print(f"- shapes: {N} rotations; splines {TRACKS} tracks × {K} keys; float32")
+    print(f"- XLA_FLAGS: {os.environ.get('XLA_FLAGS', '') or '(none)'}\n")
+    if args.xla:
+        return compare_emitters(args.audit)
+    rows = measure_all(args.audit)
+    if args.rows_json:
+        with open(args.rows_json, "w") as f:
+            json.dump(rows, f)
+        return 0
+    print(markdown_table(
+        ["entry point", "trace + lower", "compile", "total", "call after compile"],
+        [[r["name"], _seconds(r["lower"]), _seconds(r["compile"]),
+          _seconds(r["compile"] + (r["lower"] or 0.0)), _run_time(r["run"])] for r in rows]))
     return 0
 
 

@@ -15,6 +15,7 @@ from rotjax import (
     torque_minimal,
 )
 from rotjax._checking import checking
+from rotjax._compile import fast_cpu_compile
 from rotjax.blend import blend_log, blend_nlerp, mean_chordal, mean_karcher
 from rotjax.conversions import (
     as_6d,
@@ -113,6 +114,8 @@ __all__ = [
     "mean_karcher",
     # the checked path
     "checking",
+    # compile settings
+    "fast_cpu_compile",
     # submodules (rotjax.audit is imported on use: `from rotjax import audit`)
     "measure",
     "affine",

@@ -3,6 +3,9 @@
 ``rotjax`` or ``rotjax audit``: the property audit (:mod:`rotjax.audit`) as a markdown
 table; ``--json PATH`` writes all its data, ``--plot DIR`` draws PNGs (matplotlib, the
 ``plot`` extra). ``rotjax demo``: a few conversions. ``rotjax --version``.
+
+Both run with :func:`rotjax.fast_cpu_compile` (XLA:CPU's faster-compiling emitters)
+unless ``XLA_FLAGS`` chooses the emitters or ``ROTJAX_XLA_DEFAULTS=1`` is set.
 """
 
 from __future__ import annotations
@@ -92,6 +95,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     sub.add_parser("demo", help="print a few conversions")
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
+    from rotjax import _compile
+
+    if _compile.wanted():  # before the first computation (rotjax.fast_cpu_compile)
+        _compile.fast_cpu_compile()
     if args.command == "demo":
         return _demo()
     if args.command is None:
