@@ -1,10 +1,12 @@
 """Compile times of rotjax's public entry points: the cost a user pays on every new shape.
 
-For each entry point at a typical shape (float32 unless noted), the time to trace and
-lower (Python) and to compile (XLA) a ``jax.jit`` of it, measured with
+For each entry point (float32 unless noted; the element-wise ones on 2²⁰ rotations), the
+time to trace and lower (Python) and to compile (XLA) a ``jax.jit`` of it, and of a call
+after compile, measured with
 ``jax.jit(f).lower(*args)`` and ``.compile()``; for the entry points that are called
 eagerly and jit their own pieces (the spline constructors, the torque-minimal solve), the
-first call minus a second call of the same shape (the compile, as a user meets it).
+first call minus a second call of the same shape (the compile, as a user meets it), and
+the second call.
 Then the gradient of a geodesic loss through ``from_6d`` beside a hand-written
 Gram–Schmidt loss, and (``--audit``) the main job, ``rotjax audit``, in a fresh
 process. Targets (the house-and-debts issue): ``C2Spline`` ≤ 2 s, a torque-minimal solve
@@ -23,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import subprocess
 import sys
@@ -36,30 +37,26 @@ import jax.numpy as jnp
 import numpy as np
 
 import rotjax as rj
-from benchmarks._timing import first_call, machine_description, markdown_table
+from benchmarks._timing import first_call, machine_description, markdown_table, time_call
 from rotjax import _data, measure
 from rotjax import spline as sp
 from rotjax._compile import _FLAG_NAME, FAST_CPU_COMPILE_FLAG, _jaxlib_knows
 from rotjax.fit import fit_spline
 
-N = 1024  # batch of rotations
+N = 1 << 20  # batch of rotations (compile time hardly depends on it; call times do)
 K = 20  # keys a spline track
 TRACKS = 16
 
 
 def _jit_times(fn: Callable, *args) -> tuple[float, float, float]:
-    """``(trace + lower, XLA compile, best of 3 calls)`` in seconds of ``jax.jit(fn)``."""
+    """``(trace + lower, XLA compile, a call)`` in seconds of ``jax.jit(fn)``, the call by
+    :func:`benchmarks._timing.time_call` (best of 3)."""
     start = time.perf_counter()
     lowered = jax.jit(fn).lower(*args)
     mid = time.perf_counter()
     compiled = lowered.compile()
     end = time.perf_counter()
-    run = math.inf
-    for _ in range(3):
-        t0 = time.perf_counter()
-        jax.block_until_ready(compiled(*args))
-        run = min(run, time.perf_counter() - t0)
-    return mid - start, end - mid, run
+    return mid - start, end - mid, time_call(compiled, *args, repeats=3, max_time=1.0)
 
 
 def gram_schmidt_loss(x, q):

@@ -1,13 +1,24 @@
 """XLA:CPU compile settings: :func:`fast_cpu_compile`.
 
-Nearly all of the time a new shape costs on CPU is XLA's code generation, and nearly all
-of that goes to the per-fusion kernels of XLA:CPU's MLIR fusion emitters (the default in
+Nearly all of the time a new shape costs on CPU is XLA's code generation, and most of
+that goes to the per-fusion kernels of XLA:CPU's MLIR fusion emitters (the default in
 current jaxlib). Its classic LLVM emitters (``--xla_cpu_use_fusion_emitters=false``)
-compile rotjax's larger programs in about 0.6× the time, and the kernels they make ran as
-fast or faster in every case measured: ``python -m benchmarks.compile --xla`` prints both
-side by side. The flag lives in ``XLA_FLAGS``, which XLA reads once, when the first
-computation starts the backend; so it can only be chosen before then, and it applies to
-the whole process.
+compile rotjax's programs in about 0.6× the time. Measured on a 2-core Xeon, jaxlib
+0.10.2, by ``python -m benchmarks.compile --xla --audit`` (both settings side by side,
+each in a fresh process):
+
+- compile, all 28 entry points of the benchmark together: 110.6 s → 74.1 s (0.67×);
+  ``rotjax audit`` 54.8 s → 34.1 s; ``C2Spline`` 2.60 s → 1.44 s; a torque-minimal
+  solve 10.4 s → 6.2 s; ``fit_spline`` (CatmullRom) 10.8 s → 7.0 s;
+- the calls after compile: the large programs faster (``fit_spline`` ExpMapSpline
+  0.43×, the torque-minimal solve 0.46×, ``C2Spline`` 0.88×); element-wise functions
+  on 2²⁰ rotations mostly as fast or faster (``multiply`` 0.32×, ``as_euler`` 0.51×,
+  ``log_lerp`` 0.77×, ``nlerp`` 0.97×) but ``from_6d`` 1.74× slower (29 → 51 ms).
+
+So it is a choice, not a default: rotjax's own command (``rotjax audit``) and its test
+suite make it, a user's program may. The flag lives in ``XLA_FLAGS``, which XLA reads
+once, when the first computation starts the backend; so it can only be chosen before
+then, and it applies to the whole process.
 """
 
 from __future__ import annotations

@@ -149,12 +149,14 @@ def test_gyro_recovers_orientation_between_sparse_samples(x64):
     rates = np.asarray(truth.angular_velocity(ts))  # a noiseless gyroscope
     sparse = slice(None, None, 12)  # 11 orientations in 2 s (the smoothing test's shapes)
     kn = _knots(cls, step=0.1)
-    without = fit_spline(cls, kn, ts[sparse], q[sparse], sigma=SIGMA, smoothing=1e-4)
+    # two copies of the track: the smoothing test's batch shape, so its compile is reused
+    without = fit_spline(cls, kn, ts[sparse], np.stack([q[sparse]] * 2), sigma=SIGMA,
+                         smoothing=1e-4)
     with_gyro = fit_spline(cls, kn, ts[sparse], q[sparse], sigma=SIGMA,
                            gyro=(ts, rates), gyro_sigma=0.01)
     assert bool(with_gyro.converged)
     e_with = _error(with_gyro.spline, ts, q)
-    e_without = _error(without.spline, ts, q)
+    e_without = _error(without.spline, ts, q)[0]
     assert e_with < 0.1 * SIGMA and e_with < 0.1 * e_without, (e_with, e_without)
 
 
