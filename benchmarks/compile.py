@@ -13,12 +13,13 @@ process. Targets (the house-and-debts issue): ``C2Spline`` ≤ 2 s, a torque-min
 ≤ 5 s per shape, the ``from_6d`` loss no slower than the hand-written one, the audit
 ≤ 30 s.
 
-``--xla`` runs all of it twice, each in a fresh process, with XLA:CPU's default (MLIR)
-fusion emitters and with its classic ones (:func:`rotjax.fast_cpu_compile`, which
-``rotjax audit`` and the test suite use), and prints compile and call times side by side.
+``--xla`` runs all of it three times, each in a fresh process: with XLA:CPU's default
+(MLIR) fusion emitters, with its classic ones (:func:`rotjax.fast_cpu_compile`), and with
+those and LLVM at -O0 (``fast_cpu_compile(optimize_kernels=False)``, which ``rotjax
+audit`` and the test suite use), and prints compile and call times side by side.
 
 Run: ``python -m benchmarks.compile`` (about two minutes), ``--audit`` to add the main
-job, ``--xla`` for the comparison (twice as long).
+job, ``--xla`` for the comparison (three times as long).
 """
 
 from __future__ import annotations
@@ -40,7 +41,7 @@ import rotjax as rj
 from benchmarks._timing import first_call, machine_description, markdown_table, time_call
 from rotjax import _data, measure
 from rotjax import spline as sp
-from rotjax._compile import _FLAG_NAME, FAST_CPU_COMPILE_FLAG, _jaxlib_knows
+from rotjax._compile import _FLAG_NAME, FAST_CPU_COMPILE_FLAG, UNOPTIMIZED_FLAG, _jaxlib_knows
 from rotjax.fit import fit_spline
 
 N = 1 << 20  # batch of rotations (compile time hardly depends on it; call times do)
@@ -111,9 +112,10 @@ def measure_all(audit: bool) -> list[dict]:
         ("mean_karcher (N=5)", rj.mean_karcher, (qs, w)),
         ("grad of mean(distance(from_6d(x), q))", jax.grad(rotjax_loss), (x6, q)),
         ("grad of a hand-written Gram–Schmidt loss", jax.grad(gram_schmidt_loss), (x6, q)),
-        ("measure.angular_velocity of slerp",
-         jax.vmap(lambda s: measure.angular_velocity(lambda u: rj.slerp(p, q, u), s)),
-         (t[:16],)),
+        ("measure.angular_velocity of slerp (1024 pairs × 16 t)",
+         jax.vmap(lambda s, a, b: measure.angular_velocity(lambda u: rj.slerp(a, b, u), s),
+                  in_axes=(0, None, None)),
+         (t[:16], p[:1024], q[:1024])),
     ]
     for name, fn, a in jitted:
         row(name, *_jit_times(fn, *a))
@@ -154,44 +156,58 @@ def _run_time(x: float) -> str:
     return "" if x == 0.0 else (f"{x * 1e3:.2f} ms" if x < 1 else f"{x:.2f} s")
 
 
-def _emitter_env(use_fusion_emitters: bool) -> dict[str, str]:
+#: The settings compared by ``--xla``: XLA_FLAGS for each (any of the user's own settings
+#: of these two flags replaced).
+SETTINGS = {
+    "default": ["--xla_cpu_use_fusion_emitters=true"],
+    "classic": [FAST_CPU_COMPILE_FLAG],
+    "classic, -O0": [FAST_CPU_COMPILE_FLAG, UNOPTIMIZED_FLAG],
+}
+
+
+def _settings_env(flags: list[str]) -> dict[str, str]:
     env = dict(os.environ)
-    flags = [f for f in env.get("XLA_FLAGS", "").split() if _FLAG_NAME not in f]
-    flags.append(f"--{_FLAG_NAME}={str(use_fusion_emitters).lower()}")
-    env["XLA_FLAGS"] = " ".join(flags)
-    env["ROTJAX_XLA_DEFAULTS"] = "1"
+    names = [f[2:].split("=")[0] for f in (FAST_CPU_COMPILE_FLAG, UNOPTIMIZED_FLAG)]
+    kept = [f for f in env.get("XLA_FLAGS", "").split() if not any(n in f for n in names)]
+    env["XLA_FLAGS"] = " ".join(kept + flags)
+    env["ROTJAX_XLA_DEFAULTS"] = "1"  # the audit's subprocess keeps exactly these flags
     return env
 
 
-def compare_emitters(audit: bool) -> int:
-    """The whole measurement twice, each in a fresh process: XLA:CPU's default (MLIR)
-    fusion emitters and its classic ones (:func:`rotjax.fast_cpu_compile`), side by side."""
+def compare_settings(audit: bool) -> int:
+    """The whole measurement once a setting of :data:`SETTINGS`, each in a fresh process:
+    XLA:CPU's default (MLIR) fusion emitters, its classic ones
+    (:func:`rotjax.fast_cpu_compile`), and those with LLVM at -O0
+    (``fast_cpu_compile(optimize_kernels=False)``), side by side."""
     if not _jaxlib_knows(_FLAG_NAME):
         print(f"this jaxlib has no XLA flag {_FLAG_NAME}: nothing to compare", file=sys.stderr)
         return 2
     results = []
     with tempfile.TemporaryDirectory() as tmp:
-        for fusion in (True, False):
-            path = os.path.join(tmp, f"{fusion}.json")
+        for i, flags in enumerate(SETTINGS.values()):
+            path = os.path.join(tmp, f"{i}.json")
             cmd = [sys.executable, "-m", "benchmarks.compile", "--rows-json", path]
             subprocess.run(cmd + (["--audit"] if audit else []), check=True,
-                           env=_emitter_env(fusion), stdout=subprocess.DEVNULL)
+                           env=_settings_env(flags), stdout=subprocess.DEVNULL)
             with open(path) as f:
                 results.append(json.load(f))
+    names = list(SETTINGS)
     table = []
-    totals = [0.0, 0.0]
-    for a, b in zip(*results, strict=True):
-        ca, cb = a["compile"] + (a["lower"] or 0.0), b["compile"] + (b["lower"] or 0.0)
-        totals[0] += ca
-        totals[1] += cb
-        runs = f"{b['run'] / a['run']:.2f}" if a["run"] > 0 else ""
-        table.append([a["name"], _seconds(ca), _seconds(cb), f"{cb / ca:.2f}",
-                      _run_time(a["run"]), _run_time(b["run"]), runs])
-    table.append(["all of the above", _seconds(totals[0]), _seconds(totals[1]),
-                  f"{totals[1] / totals[0]:.2f}", "", "", ""])
-    print(markdown_table(
-        ["entry point", "compile, default emitters", f"compile, {FAST_CPU_COMPILE_FLAG}",
-         "ratio", "call, default", "call, classic", "ratio"], table))
+    totals = [0.0] * len(names)
+    for rows in zip(*results, strict=True):
+        comp = [r["compile"] + (r["lower"] or 0.0) for r in rows]
+        totals = [a + b for a, b in zip(totals, comp, strict=True)]
+        base = rows[0]["run"]
+        table.append([rows[0]["name"]]
+                     + [f"{c:.2f} s ({c / comp[0]:.2f})" for c in comp]
+                     + [_run_time(r["run"]) + (f" ({r['run'] / base:.2f})" if base else "")
+                        for r in rows])
+    table.append(["all of the above"]
+                 + [f"{c:.2f} s ({c / totals[0]:.2f})" for c in totals] + [""] * len(names))
+    print("Settings: " + "; ".join(f"{n}: {' '.join(f)}" for n, f in SETTINGS.items())
+          + ". In parentheses: the ratio to the default.\n")
+    print(markdown_table(["entry point"] + [f"compile, {n}" for n in names]
+                         + [f"call, {n}" for n in names], table))
     return 0
 
 
@@ -199,9 +215,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--audit", action="store_true", help="also time `rotjax audit`")
     parser.add_argument("--xla", action="store_true",
-                        help="run it all twice in fresh processes, with XLA:CPU's default "
-                        "and its classic fusion emitters (rotjax.fast_cpu_compile), and "
-                        "print the two side by side")
+                        help="run it all once a setting of XLA:CPU (default emitters, "
+                        "classic emitters, classic at -O0; rotjax.fast_cpu_compile), each "
+                        "in a fresh process, and print them side by side")
     parser.add_argument("--rows-json", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
 
@@ -211,7 +227,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"- shapes: {N} rotations; splines {TRACKS} tracks × {K} keys; float32")
     print(f"- XLA_FLAGS: {os.environ.get('XLA_FLAGS', '') or '(none)'}\n")
     if args.xla:
-        return compare_emitters(args.audit)
+        return compare_settings(args.audit)
     rows = measure_all(args.audit)
     if args.rows_json:
         with open(args.rows_json, "w") as f:

@@ -3,22 +3,26 @@
 Nearly all of the time a new shape costs on CPU is XLA's code generation, and most of
 that goes to the per-fusion kernels of XLA:CPU's MLIR fusion emitters (the default in
 current jaxlib). Its classic LLVM emitters (``--xla_cpu_use_fusion_emitters=false``)
-compile rotjax's programs in about 0.6× the time. Measured on a 2-core Xeon, jaxlib
-0.10.2, by ``python -m benchmarks.compile --xla --audit`` (both settings side by side,
-each in a fresh process):
+compile rotjax's programs in about 0.7× the time, and with LLVM at ``-O0`` as well
+(``--xla_backend_optimization_level=0``) in about 0.5×. Measured on a 2-core Xeon,
+jaxlib 0.10.2, by ``python -m benchmarks.compile --xla --audit`` (each setting in a
+fresh process, side by side), default → classic → classic at -O0:
 
-- compile, all 28 entry points of the benchmark together: 110.6 s → 74.1 s (0.67×);
-  ``rotjax audit`` 54.8 s → 34.1 s; ``C2Spline`` 2.60 s → 1.44 s; a torque-minimal
-  solve 10.4 s → 6.2 s; ``fit_spline`` (CatmullRom) 10.8 s → 7.0 s;
-- the calls after compile: the large programs faster (``fit_spline`` ExpMapSpline
-  0.43×, the torque-minimal solve 0.46×, ``C2Spline`` 0.88×); element-wise functions
-  on 2²⁰ rotations mostly as fast or faster (``multiply`` 0.32×, ``as_euler`` 0.51×,
-  ``log_lerp`` 0.77×, ``nlerp`` 0.97×) but ``from_6d`` 1.74× slower (29 → 51 ms).
+- compile, the 28 entry points of the benchmark together: 93.4 s → 66.5 s → 46.4 s;
+  ``rotjax audit`` 44.1 s → 27.0 s → 18.6 s; ``C2Spline`` 1.98 s → 1.24 s → 0.86 s; a
+  torque-minimal solve 7.9 s → 5.5 s → 4.2 s; ``fit_spline`` (CatmullRom) 8.5 s →
+  6.5 s → 4.0 s;
+- the calls after compile, classic against default: the large programs as fast or
+  faster (``fit_spline`` ExpMapSpline 0.42×, the torque-minimal solve 0.51×,
+  ``C2Spline`` 0.94×), element-wise functions on 2²⁰ rotations mostly faster
+  (``multiply`` 0.26×, ``as_euler`` 0.53×, ``slerp`` 0.58×, ``log_lerp`` 0.80×) but
+  ``from_6d`` 1.89× slower; at -O0 every call is slower, 1.2–23× (``slerp`` 23×).
 
-So it is a choice, not a default: rotjax's own command (``rotjax audit``) and its test
-suite make it, a user's program may. The flag lives in ``XLA_FLAGS``, which XLA reads
-once, when the first computation starts the backend; so it can only be chosen before
-then, and it applies to the whole process.
+So these are choices, not defaults: rotjax's own command (``rotjax audit``) and its test
+suite, bound by compiles at small sizes, take both; a user's program may take either.
+The flags live in ``XLA_FLAGS``, which XLA reads once, when the first computation starts
+the backend; so they can only be chosen before then, and they apply to the whole
+process.
 """
 
 from __future__ import annotations
@@ -28,10 +32,17 @@ import os
 from collections.abc import MutableMapping
 from pathlib import Path
 
-__all__ = ["fast_cpu_compile", "FAST_CPU_COMPILE_FLAG"]
+__all__ = ["fast_cpu_compile", "FAST_CPU_COMPILE_FLAG", "UNOPTIMIZED_FLAG"]
 
 FAST_CPU_COMPILE_FLAG = "--xla_cpu_use_fusion_emitters=false"
-_FLAG_NAME = FAST_CPU_COMPILE_FLAG[2:].split("=")[0]
+UNOPTIMIZED_FLAG = "--xla_backend_optimization_level=0"
+
+
+def _name(flag: str) -> str:
+    return flag[2:].split("=")[0]
+
+
+_FLAG_NAME = _name(FAST_CPU_COMPILE_FLAG)
 
 
 def _jaxlib_knows(name: str) -> bool:
@@ -61,30 +72,36 @@ def _backend_started() -> bool:
     return bool(started()) if started is not None else False
 
 
-def fast_cpu_compile(environ: MutableMapping[str, str] | None = None) -> bool:
+def fast_cpu_compile(
+    environ: MutableMapping[str, str] | None = None, *, optimize_kernels: bool = True
+) -> bool:
     """Ask XLA:CPU for its classic LLVM fusion emitters, which compile faster (module
-    docstring), by adding ``FAST_CPU_COMPILE_FLAG`` to ``XLA_FLAGS``.
+    docstring), by adding ``FAST_CPU_COMPILE_FLAG`` to ``XLA_FLAGS``; with
+    ``optimize_kernels=False`` also ``UNOPTIMIZED_FLAG`` (LLVM at ``-O0``: compiles
+    faster again, but the kernels run 2–20× slower; for processes bound by compiles at
+    small sizes, such as a test suite or the audit).
 
     Call it before the process's first JAX computation (importing ``jax`` and ``rotjax``
-    is fine). It changes nothing, and returns ``False``, when ``XLA_FLAGS`` already
-    chooses the emitters either way (the user's choice stands), when the installed jaxlib
-    does not know the flag, or when the backend has already started (the flag would be
-    read too late). Returns ``True`` when the flag is in effect from now on. Other
-    backends (GPU, TPU) ignore it. ``environ`` (default ``os.environ``) is the mapping to
-    edit, for subprocesses and tests.
+    is fine). A flag whose setting ``XLA_FLAGS`` already chooses is left alone (the
+    user's choice stands), and so is one the installed jaxlib does not know (XLA would
+    abort). Nothing changes once the backend has started (the flags would be read too
+    late). Returns ``True`` when it added a flag, in effect from now on. Other backends
+    (GPU, TPU) ignore both. ``environ`` (default ``os.environ``) is the mapping to edit,
+    for subprocesses and tests.
 
-    ``rotjax audit`` and the test suite call it; set ``ROTJAX_XLA_DEFAULTS=1`` to run
-    them on XLA's defaults instead.
+    ``rotjax audit`` and the test suite call it with ``optimize_kernels=False``; set
+    ``ROTJAX_XLA_DEFAULTS=1`` to run them on XLA's defaults instead.
     """
     env = os.environ if environ is None else environ
-    flags = env.get("XLA_FLAGS", "")
-    if _FLAG_NAME in flags:
-        return False
     if environ is None and _backend_started():
         return False
-    if not _jaxlib_knows(_FLAG_NAME):
+    flags = env.get("XLA_FLAGS", "")
+    wanted_flags = [FAST_CPU_COMPILE_FLAG] + ([] if optimize_kernels else [UNOPTIMIZED_FLAG])
+    added = [f for f in wanted_flags
+             if _name(f) not in flags and _jaxlib_knows(_name(f))]
+    if not added:
         return False
-    env["XLA_FLAGS"] = f"{flags} {FAST_CPU_COMPILE_FLAG}".strip()
+    env["XLA_FLAGS"] = " ".join([flags, *added]).strip()
     return True
 
 

@@ -4,8 +4,9 @@
 table; ``--json PATH`` writes all its data, ``--plot DIR`` draws PNGs (matplotlib, the
 ``plot`` extra). ``rotjax demo``: a few conversions. ``rotjax --version``.
 
-Both run with :func:`rotjax.fast_cpu_compile` (XLA:CPU's faster-compiling emitters)
-unless ``XLA_FLAGS`` chooses the emitters or ``ROTJAX_XLA_DEFAULTS=1`` is set.
+Both run with :func:`rotjax.fast_cpu_compile` (XLA:CPU's faster-compiling emitters, LLVM
+at ``-O0``: the audit is bound by compiles, at small sizes) unless ``XLA_FLAGS`` chooses
+those settings or ``ROTJAX_XLA_DEFAULTS=1`` is set.
 """
 
 from __future__ import annotations
@@ -98,7 +99,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from rotjax import _compile
 
     if _compile.wanted():  # before the first computation (rotjax.fast_cpu_compile)
-        _compile.fast_cpu_compile()
+        _compile.fast_cpu_compile(optimize_kernels=False)  # compile-bound, small sizes
     if args.command == "demo":
         return _demo()
     if args.command is None:

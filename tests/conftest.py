@@ -1,8 +1,9 @@
 """Shared fixtures: the dtype under test, with x64 switched on only inside float64 tests;
 two test workers (pytest-xdist, one test file per worker) when xdist is installed and no
 ``-n`` was given; one JAX persistent compilation cache per run, shared by the workers;
-XLA:CPU's faster-compiling emitters (:func:`rotjax.fast_cpu_compile`; the suite is bound
-by compiles) unless ``ROTJAX_XLA_DEFAULTS=1`` or ``XLA_FLAGS`` chooses them.
+XLA:CPU's faster-compiling emitters and LLVM at -O0 (:func:`rotjax.fast_cpu_compile`; the
+suite is bound by compiles, at small sizes) unless ``ROTJAX_XLA_DEFAULTS=1`` or
+``XLA_FLAGS`` chooses them.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from rotjax._compile import fast_cpu_compile, wanted
 
 if wanted():
     # Before any computation starts the backend; the xdist workers inherit XLA_FLAGS.
-    fast_cpu_compile()
+    fast_cpu_compile(optimize_kernels=False)
 
 _CACHE_ENV = "ROTJAX_TEST_COMPILATION_CACHE"
 

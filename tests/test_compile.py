@@ -27,6 +27,19 @@ def test_adds_the_flag_to_the_environment_it_is_given():
     assert mine == {"XLA_FLAGS": "--xla_cpu_use_fusion_emitters=true"}
 
 
+def test_unoptimized_kernels_on_request():
+    env = {"XLA_FLAGS": "--xla_backend_optimization_level=2"}
+    # the user's optimization level stands; the emitters are still added
+    assert rotjax.fast_cpu_compile(env, optimize_kernels=False) is True
+    assert env["XLA_FLAGS"].split() == ["--xla_backend_optimization_level=2",
+                                        _compile.FAST_CPU_COMPILE_FLAG]
+    env = {}
+    assert rotjax.fast_cpu_compile(env, optimize_kernels=False) is True
+    assert env["XLA_FLAGS"].split() == [_compile.FAST_CPU_COMPILE_FLAG,
+                                        _compile.UNOPTIMIZED_FLAG]
+    assert rotjax.fast_cpu_compile(env, optimize_kernels=False) is False
+
+
 def test_never_passes_a_flag_the_installed_jaxlib_does_not_know(monkeypatch):
     # XLA aborts the process on an unknown flag, so this check guards every later jaxlib
     assert not _compile._jaxlib_knows("xla_cpu_no_such_flag_rotjax_test")

@@ -209,7 +209,15 @@ def test_non_unit_input_reads_as_its_normalization(dtype):
     n = normalize(scaled)
     assert max(unit_defect(n)) < _tol(dtype)
     assert dq_err(n, d) < 4 * _tol(dtype)
-    np.testing.assert_allclose(normalize(n), n, atol=_tol(dtype, 1e-6, 1e-15))
+    # Idempotent to rounding: the second pass removes from n's dual part what the first
+    # left along u, its rounding error. The first computed d/|r| − u (u·d)/|r|, two terms
+    # of size |d|/|r| that cancel, so that error is a few eps times |d|/|r| of `scaled`
+    # (6.3 for one row here, whose real part is 0.22: 1.9e-6 in float32 without FMA).
+    sc = np.asarray(scaled, np.float64)
+    cond = np.maximum(np.linalg.norm(sc[:, 4:], axis=-1) / np.linalg.norm(sc[:, :4], axis=-1),
+                      1.0)[:, None]
+    err = np.abs(np.asarray(normalize(n), np.float64) - np.asarray(n, np.float64))
+    assert np.all(err <= 8 * np.finfo(dtype).eps * cond), np.max(err / cond)
     # A zero real part: the identity, finite.
     # A zero real part: the identity, finite (rows of the same shape: no new compile).
     zero = jnp.zeros((len(Q), 8), dtype).at[:, 5].set(2.0)
