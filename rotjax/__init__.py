@@ -37,14 +37,17 @@ from rotjax.interpolate import expmap_lerp, log_lerp, nlerp, nlerp_retime, onler
 from rotjax.neighborhood import align, expmap_neighbors, expmap_unwrap, unflip
 from rotjax.quaternion import (
     angle,
+    approx_equal,
     canonicalize,
     conjugate,
     distance,
     dot,
     identity,
     inverse,
+    magnitude,
     multiply,
     normalize,
+    power,
     random,
     rotate,
 )
@@ -73,6 +76,9 @@ __all__ = [
     "dot",
     "angle",
     "distance",
+    "magnitude",
+    "power",
+    "approx_equal",
     # conversions
     "as_matrix",
     "from_matrix",

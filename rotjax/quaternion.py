@@ -17,9 +17,12 @@ import jax.numpy as jnp
 from rotjax._arrays import (
     Array,
     ArrayLike,
+    as_float_array,
     broadcast_batch,
     check_last,
+    is_concrete,
 )
+from rotjax._lie import _exp, _log
 from rotjax._quat import _angle, _conj, _dot, _hemisphere_sign, _mul, _norm2, _normalize, _rotate
 
 __all__ = [
@@ -33,7 +36,10 @@ __all__ = [
     "random",
     "dot",
     "angle",
+    "magnitude",
     "distance",
+    "power",
+    "approx_equal",
 ]
 
 
@@ -140,3 +146,46 @@ def distance(p: ArrayLike, q: ArrayLike) -> Array:
     """
     p, q = _check_pair(p, q, "p", "q", 4, 4)
     return _angle(_mul(_conj(p), q))
+
+
+#: ``magnitude(q)``: scipy's name for the rotation angle; the same function as :func:`angle`.
+magnitude = angle
+
+
+def power(q: ArrayLike, s: ArrayLike) -> Array:
+    """``q^s``: the rotation about ``q``'s axis by ``s`` times its angle, for real ``s``.
+
+    ``q^s = exp(s · log q)`` with ``log q = θ n`` the principal rotation vector, ``θ ∈ [0,
+    π]`` (:func:`rotjax.as_rotvec`: ``q`` normalized, put in the ``w ≥ 0`` hemisphere, at
+    exactly θ = π the axis of the tie rule), so ``q`` and ``−q`` give the same result:
+    scipy's ``Rotation.__pow__`` (``(r ** s).as_rotvec() == s * r.as_rotvec()``). ``q^0``
+    is the identity, ``q^1`` the rotation ``q``, ``q^−1`` its inverse, and ``q^a ⊗ q^b =
+    q^(a+b)``; ``power(q, t)`` for ``t ∈ [0, 1]`` is slerp from the identity. Shapes:
+    ``q (..., 4)`` and ``s (...)`` broadcast, result ``(..., 4)`` in ``q``'s dtype.
+    Derivatives are those of ``log`` and ``exp`` (finite at the identity and at π; at π
+    the axis, and so ``q^s`` for ``s ≠ ±1``, jumps with the sign of ``w``).
+    """
+    q = check_last(q, 4, "q")
+    s = as_float_array(s, "s")
+    broadcast_batch(("q", q.shape[:-1]), ("s", s.shape))
+    return _exp(_log(q) * s.astype(q.dtype)[..., None]).astype(q.dtype)
+
+
+def approx_equal(p: ArrayLike, q: ArrayLike, atol: float | None = None) -> Array:
+    """Whether ``p`` and ``q`` are the same rotation within ``atol`` radians:
+    ``distance(p, q) <= atol``, a boolean array ``(...)`` (shapes broadcast). ``q`` and
+    ``−q`` are equal.
+
+    ``atol=None``: ``max(1e-8, 16 eps)`` for the inputs' dtype, scipy's ``1e-8`` in
+    float64 and sixteen roundings' worth below it (float32: 1.9e-6 rad; the angle of two
+    roundings of one rotation is a few eps, since the distance takes ``atan2`` of the
+    vector part, exact to rounding near 0). Not differentiable (a comparison).
+    """
+    p, q = _check_pair(p, q, "p", "q", 4, 4)
+    dtype = jnp.result_type(p.dtype, q.dtype)
+    if atol is None:
+        atol = max(1e-8, 16.0 * float(jnp.finfo(dtype).eps))
+    atol = as_float_array(atol, "atol")
+    if is_concrete(atol) and not bool(jnp.all(atol >= 0)):
+        raise ValueError(f"atol: expected a tolerance >= 0 radians, got {atol}")
+    return _angle(_mul(_conj(p), q)) <= atol

@@ -37,6 +37,7 @@ FUNCTIONS: dict[str, tuple[str, Callable]] = {
     "angle": ("quat", rj.angle),
     "distance_identity": ("quat", lambda q: rj.distance(rj.identity((), q.dtype), q)),
     "distance": ("quat", lambda q: rj.distance(q, _const(q, _P))),
+    "power": ("quat", lambda q: rj.power(q, 0.3)),
     "as_matrix": ("quat", rj.as_matrix),
     "as_rotvec": ("quat", rj.as_rotvec),
     "as_axis_angle": ("quat", _axis_angle),

@@ -6,7 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from _cases import TOL, from_xyzw, quat_err, quats, to_xyzw
+from _cases import TOL, from_xyzw, quat_err, quats, rot_dist, to_xyzw
 from hypothesis import given
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
@@ -190,3 +190,69 @@ def test_property_rotate_is_isometry(q, v):
 @pytest.mark.parametrize("fn", [rj.normalize, rj.canonicalize, rj.angle, rj.conjugate])
 def test_float64_input_stays_float64(x64, fn):
     assert fn(jnp.asarray(Q)).dtype == jnp.float64
+
+
+# ------------------------------------------------------------ power, approx_equal
+
+POWERS = (0.0, 1.0, -1.0, 0.3, -1.7, 2.5)
+
+
+def test_power_matches_scipy(dtype):
+    q = jnp.asarray(Q, dtype)
+    s = jnp.asarray(POWERS, dtype)[:, None]  # (6, M): every power of every rotation at once
+    got = rj.power(q, s)
+    assert got.shape == (len(POWERS), len(Q), 4) and got.dtype == dtype
+    r = Rotation.from_quat(to_xyzw(Q))
+    for i, p in enumerate(POWERS):
+        want = from_xyzw((r**p).as_quat())
+        assert rot_dist(got[i], want) < 4 * max(1.0, abs(p)) * TOL[_name(dtype)], p
+    # q and −q give the same power; q^1 is q itself, q^0 the identity
+    np.testing.assert_array_equal(rj.power(-q, 0.3), got[3])
+    assert rot_dist(got[1], Q) < 4 * TOL[_name(dtype)]
+    assert rot_dist(got[0], np.tile([1.0, 0, 0, 0], (len(Q), 1))) == 0.0
+
+
+@given(rotations, st.floats(-2, 2), st.floats(-2, 2))
+def test_property_powers_add(q, a, b):
+    with jax.enable_x64(True):
+        qj = jnp.asarray(q)
+        lhs = rj.multiply(rj.power(qj, a), rj.power(qj, b))
+        assert float(rj.distance(lhs, rj.power(qj, a + b))) < 1e-12
+        if 0 <= a <= 1:  # slerp from the identity
+            assert float(rj.distance(rj.power(qj, a), rj.slerp(rj.identity((), qj.dtype), qj,
+                                                                a))) < 1e-12
+
+
+def test_magnitude_is_angle():
+    assert rj.magnitude is rj.angle
+
+
+def test_approx_equal_matches_scipy(x64):
+    p, q = jnp.asarray(P), jnp.asarray(Q)
+    near = rj.multiply(q, rj.from_rotvec(jnp.asarray([3e-9, 0.0, 0.0])))  # 3e-9 rad away
+    rp, rq, rn = (Rotation.from_quat(to_xyzw(np.asarray(a))) for a in (p, q, near))
+    for atol in (None, 1e-9, 0.5, 2.0):
+        np.testing.assert_array_equal(rj.approx_equal(p, q, atol), rp.approx_equal(rq, atol))
+        np.testing.assert_array_equal(rj.approx_equal(q, near, atol), rq.approx_equal(rn, atol))
+    assert bool(jnp.all(rj.approx_equal(q, -q)))
+
+
+def test_approx_equal_default_tolerance_by_dtype():
+    q = rj.random(jax.random.key(3), (2000,))  # float32
+    back = rj.from_matrix(rj.as_matrix(q))  # a few roundings away
+    assert bool(jnp.all(rj.approx_equal(q, back)))
+    assert not bool(jnp.any(rj.approx_equal(q, back, atol=0.0) & (rj.distance(q, back) > 0)))
+    off = rj.multiply(q, rj.from_rotvec(jnp.asarray([1e-5, 0.0, 0.0])))  # beyond 16 eps
+    assert not bool(jnp.any(rj.approx_equal(q, off)))
+
+
+def test_power_and_approx_equal_bad_input():
+    q = jnp.asarray(Q[:4])
+    with pytest.raises(ValueError, match="q: expected shape"):
+        rj.power(q[:, :3], 0.5)
+    with pytest.raises(TypeError, match="s"):
+        rj.power(q, "half")
+    with pytest.raises(ValueError, match="s"):
+        rj.power(q, jnp.ones(3))
+    with pytest.raises(ValueError, match="atol"):
+        rj.approx_equal(q, q, atol=-1.0)
