@@ -44,6 +44,8 @@ __all__ = [
     "from_euler",
     "as_6d",
     "from_6d",
+    "as_mrp",
+    "from_mrp",
     "as_xyzw",
     "from_xyzw",
 ]
@@ -448,6 +450,47 @@ def _from_6d_jvp(primals, tangents):
         qw * oz + qx * oy - qy * ox,
     )
     return q, 0.5 * dq
+
+
+# -------------------------------------------------- modified Rodrigues parameters
+
+
+def as_mrp(q: ArrayLike) -> Array:
+    """Modified Rodrigues parameters ``p = vec q / (1 + w)`` ``(..., 3)``, ``|p| = tan(θ/4)
+    ≤ 1`` (scipy's convention: of the pair ``p`` and its shadow ``−p/|p|²``, the shorter).
+
+    ``q`` is normalized first (any non-zero scale; zero gives ``p = 0``) and taken with
+    ``w ≥ 0``: for ``w < 0``, ``−q``; at exactly ``w = 0`` (θ = π, ``|p| = 1``) ``q`` as
+    given, as scipy does (so ``q`` and ``−q`` give ``p`` and ``−p`` there, the two
+    shortest MRPs of a half turn). The map is rational, ``p = n tan(θ/4)``: Schaub and
+    Junkins, "Analytical mechanics of space systems", §3.8. Derivatives are finite
+    everywhere (the denominator is at least 1).
+    """
+    q = check_last(q, 4, "q")
+    w, x, y, z = split4(_normalize(q))
+    s = jnp.where(w < 0, -1.0, 1.0).astype(q.dtype)
+    f = s / (1.0 + s * w)
+    return stack(x * f, y * f, z * f)
+
+
+def from_mrp(p: ArrayLike) -> Array:
+    """Unit quaternions ``(..., 4)`` of modified Rodrigues parameters ``p (..., 3)``:
+    ``q = (1 − |p|², 2p) / (1 + |p|²)`` (any ``p``; ``|p| > 1`` is a shadow MRP, the same
+    rotation as ``−p/|p|²``). As scipy, the result is not canonicalized: its ``w`` is
+    negative for ``|p| > 1``. For ``|p| > 1`` it is computed from the shadow (then negated),
+    so that huge ``p`` stays finite (``|p| → ∞`` is the identity, ``−1``).
+    """
+    p = check_last(as_float_array(p, "p"), 3, "p", "MRPs p_x, p_y, p_z")
+    x, y, z = split3(p)
+    t = x * x + y * y + z * z
+    big = t > 1.0
+    # the shadow −p/|p|² for |p| > 1 (|p|² may overflow to inf: then p/|p|² → 0)
+    inv = 1.0 / jnp.where(big, t, 1.0)
+    k = jnp.where(big, -inv, 1.0)
+    x, y, z = x * k, y * k, z * k
+    ts = jnp.where(big, inv, t)  # |shadow|² = 1/|p|²
+    c = jnp.where(big, -1.0, 1.0).astype(p.dtype) / (1.0 + ts)
+    return stack((1.0 - ts) * c, 2.0 * x * c, 2.0 * y * c, 2.0 * z * c)
 
 
 # ------------------------------------------------------------------------------ interop

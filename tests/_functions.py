@@ -44,10 +44,12 @@ FUNCTIONS: dict[str, tuple[str, Callable]] = {
     "as_euler_xyz": ("quat", lambda q: rj.as_euler(q, "xyz")),
     "as_euler_ZXZ": ("quat", lambda q: rj.as_euler(q, "ZXZ")),
     "as_6d": ("quat", rj.as_6d),
+    "as_mrp": ("quat", rj.as_mrp),
     "as_xyzw": ("quat", rj.as_xyzw),
     "from_xyzw": ("quat", rj.from_xyzw),
     # rotation-vector inputs
     "from_rotvec": ("rotvec", rj.from_rotvec),
+    "from_mrp": ("rotvec", rj.from_mrp),
     "hat": ("rotvec", rj.hat),
     "left_jacobian": ("rotvec", rj.left_jacobian),
     "right_jacobian": ("rotvec", rj.right_jacobian),

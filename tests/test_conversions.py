@@ -206,3 +206,61 @@ def test_property_log_inverts_exp(axis, u):
             a = np.array([0.0, 0.0, 1.0])
         r = unit(a) * (0.0 if u == 0.0 else 10.0**u)  # |r| < π
         np.testing.assert_allclose(rj.log(rj.exp(jnp.asarray(r))), r, atol=1e-14)
+
+
+# ----------------------------------------------------- modified Rodrigues parameters
+
+
+def _mrp_inputs() -> np.ndarray:
+    """MRPs inside, on and outside the unit ball (shadows), up to 1e20."""
+    rng = np.random.default_rng(12)
+    scale = np.array([1e-9, 0.1, 1.0, 10.0, 1e6, 1e20]).repeat(20)[:, None]
+    return np.concatenate([rng.normal(size=(120, 3)) * scale, np.eye(3), np.zeros((1, 3))])
+
+
+def test_mrp_matches_scipy(dtype):
+    q = jnp.asarray(Q, dtype)
+    p = rj.as_mrp(q)
+    assert p.dtype == dtype and p.shape == (len(Q), 3)
+    np.testing.assert_allclose(p, _scipy(Q).as_mrp(), atol=4 * TOL[_name(dtype)])
+    assert float(jnp.max(jnp.linalg.norm(p, axis=-1))) <= 1 + 4 * TOL[_name(dtype)]
+    m = _mrp_inputs()
+    got = rj.from_mrp(jnp.asarray(m, dtype))
+    assert got.dtype == dtype and bool(jnp.all(jnp.isfinite(got)))
+    want = from_xyzw(Rotation.from_mrp(m).as_quat(canonical=False))  # scipy's signs too
+    np.testing.assert_allclose(got, want, atol=4 * TOL[_name(dtype)])
+    # round trip, and the rotation of a shadow MRP is the same
+    assert rot_dist(rj.from_mrp(p), Q) < 8 * TOL[_name(dtype)]
+    mj = jnp.asarray(m[20:100], dtype)  # |p| from 0.1 to 10
+    shadow = -mj / jnp.sum(mj * mj, -1, keepdims=True)
+    assert rot_dist(rj.from_mrp(shadow), rj.from_mrp(mj)) < 8 * TOL[_name(dtype)]
+
+
+def test_mrp_half_turns_scale_and_zero(x64):
+    # at w = 0 exactly, q as given (scipy's rule): q and −q give p and −p, |p| = 1
+    half = jnp.asarray([[0.0, 1.0, 0.0, 0.0], [0.0, -0.6, 0.0, 0.8]])
+    np.testing.assert_array_equal(rj.as_mrp(half), [[1.0, 0, 0], [-0.6, 0, 0.8]])
+    np.testing.assert_array_equal(rj.as_mrp(-half), -rj.as_mrp(half))
+    np.testing.assert_allclose(rj.as_mrp(half), _scipy(half).as_mrp(), atol=1e-15)
+    q = jnp.asarray(Q)
+    np.testing.assert_allclose(rj.as_mrp(3.0 * q), rj.as_mrp(q), atol=1e-15)
+    np.testing.assert_array_equal(rj.as_mrp(jnp.zeros(4)), 0.0)
+
+
+@given(rotations)
+def test_property_mrp_is_tan_quarter_angle(q):
+    with jax.enable_x64(True):
+        qj = jnp.asarray(q)
+        p = rj.as_mrp(qj)
+        theta = float(rj.angle(qj))
+        assert abs(float(jnp.linalg.norm(p)) - np.tan(theta / 4)) < 1e-15
+        assert float(rj.distance(rj.from_mrp(p), qj)) < 1e-12
+
+
+def test_mrp_bad_input():
+    with pytest.raises(ValueError, match="p: expected shape"):
+        rj.from_mrp(jnp.zeros((2, 4)))
+    with pytest.raises(TypeError, match="p"):
+        rj.from_mrp("mrp")
+    with pytest.raises(ValueError, match="q: expected shape"):
+        rj.as_mrp(jnp.zeros((2, 3)))
