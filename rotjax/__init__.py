@@ -36,6 +36,7 @@ from rotjax.conversions import (
     log,
 )
 from rotjax.interpolate import expmap_lerp, log_lerp, nlerp, nlerp_retime, onlerp, slerp
+from rotjax.losses import chordal_loss, geodesic_loss
 from rotjax.neighborhood import align, expmap_neighbors, expmap_unwrap, unflip
 from rotjax.quaternion import (
     angle,
@@ -81,6 +82,9 @@ __all__ = [
     "magnitude",
     "power",
     "approx_equal",
+    # losses
+    "geodesic_loss",
+    "chordal_loss",
     # conversions
     "as_matrix",
     "from_matrix",

@@ -38,6 +38,8 @@ FUNCTIONS: dict[str, tuple[str, Callable]] = {
     "distance_identity": ("quat", lambda q: rj.distance(rj.identity((), q.dtype), q)),
     "distance": ("quat", lambda q: rj.distance(q, _const(q, _P))),
     "power": ("quat", lambda q: rj.power(q, 0.3)),
+    "chordal_loss": ("quat", lambda q: rj.chordal_loss(q, _const(q, _P))),
+    "geodesic_loss": ("quat", lambda q: rj.geodesic_loss(q, _const(q, _P))),
     "as_matrix": ("quat", rj.as_matrix),
     "as_rotvec": ("quat", rj.as_rotvec),
     "as_axis_angle": ("quat", _axis_angle),
