@@ -19,6 +19,7 @@ from rotjax._compile import fast_cpu_compile
 from rotjax.blend import blend_log, blend_nlerp, mean_chordal, mean_karcher
 from rotjax.conversions import (
     as_6d,
+    as_9d,
     as_axis_angle,
     as_euler,
     as_matrix,
@@ -27,6 +28,7 @@ from rotjax.conversions import (
     as_xyzw,
     exp,
     from_6d,
+    from_9d,
     from_axis_angle,
     from_euler,
     from_matrix,
@@ -98,6 +100,8 @@ __all__ = [
     "from_euler",
     "as_6d",
     "from_6d",
+    "as_9d",
+    "from_9d",
     "as_mrp",
     "from_mrp",
     "as_xyzw",

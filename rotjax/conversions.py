@@ -29,6 +29,7 @@ from rotjax._arrays import (
     stack_matrix,
 )
 from rotjax._lie import _exp, _log
+from rotjax._matrix import _mm, _safe_inverse
 from rotjax._quat import _hemisphere_sign, _mul, _normalize, _tame
 
 __all__ = [
@@ -44,6 +45,8 @@ __all__ = [
     "from_euler",
     "as_6d",
     "from_6d",
+    "as_9d",
+    "from_9d",
     "as_mrp",
     "from_mrp",
     "as_xyzw",
@@ -450,6 +453,79 @@ def _from_6d_jvp(primals, tangents):
         qw * oz + qx * oy - qy * ox,
     )
     return q, 0.5 * dq
+
+
+# --------------------------------------------------------------------------------- 9D
+
+
+@jax.custom_jvp
+def _special_orthogonal(m: Array) -> Array:
+    """The rotation nearest ``m (..., 3, 3)`` in the Frobenius norm: ``U diag(1, 1, d) Vᵀ``
+    with ``m = U Σ Vᵀ`` and ``d = det(U Vᵀ)`` (the determinant fixed; Levinson et al.
+    2020, eq. 1; Umeyama 1991 for the sign)."""
+    u, _, vt = jnp.linalg.svd(m, full_matrices=False)
+    d = _det3(u) * _det3(vt)
+    u = u.at[..., :, 2].multiply(d[..., None])
+    return _mm(u, vt)
+
+
+@_special_orthogonal.defjvp
+def _special_orthogonal_jvp(primals, tangents):
+    """``dR = R Ω``, ``Ω = hat(ω)`` skew: from ``m = R P`` (``P = Rᵀ m`` symmetric),
+    ``Rᵀ dm − dmᵀ R = Ω P + P Ω = hat((tr P · I − P) ω)`` (the identity for symmetric ``P``),
+    so ``K ω = vee(Rᵀ dm − dmᵀ R)`` with ``K = tr P · I − P``, whose eigenvalues are the
+    sums ``σ'_i + σ'_j`` of two signed singular values, solved by cofactors. Where ``K`` is
+    singular to working precision (two vanishing singular values, or ``σ₂ = σ₃`` with the
+    determinant flipped: the projection is not unique there, nor differentiable) the
+    tangent is zero. No SVD derivative is taken (it is infinite where singular values
+    coincide, the identity included), so higher derivatives stay finite too."""
+    (m,), (dm,) = primals, tangents
+    r = _special_orthogonal(m)
+    rt = jnp.swapaxes(r, -1, -2)
+    p = _mm(rt, m)
+    p = 0.5 * (p + jnp.swapaxes(p, -1, -2))
+    b = _mm(rt, dm)
+    b = b - jnp.swapaxes(b, -1, -2)
+    bv = jnp.stack([b[..., 2, 1], b[..., 0, 2], b[..., 1, 0]], -1)
+    tr = p[..., 0, 0] + p[..., 1, 1] + p[..., 2, 2]
+    k = tr[..., None, None] * jnp.eye(3, dtype=m.dtype) - p
+    inv, _, good = _safe_inverse(k)
+    w = jnp.where(good[..., None], jnp.sum(inv * bv[..., None, :], -1), 0.0)
+    x, y, z = w[..., 0], w[..., 1], w[..., 2]
+    zero = jnp.zeros_like(x)
+    omega = stack_matrix(((zero, -z, y), (z, zero, -x), (-y, x, zero)))
+    return r, _mm(r, omega)
+
+
+def _det3(a: Array) -> Array:
+    return (a[..., 0, 0] * (a[..., 1, 1] * a[..., 2, 2] - a[..., 1, 2] * a[..., 2, 1])
+            - a[..., 0, 1] * (a[..., 1, 0] * a[..., 2, 2] - a[..., 1, 2] * a[..., 2, 0])
+            + a[..., 0, 2] * (a[..., 1, 0] * a[..., 2, 1] - a[..., 1, 1] * a[..., 2, 0]))
+
+
+def as_9d(q: ArrayLike) -> Array:
+    """The 9D representation ``(..., 3, 3)`` of rotations: the rotation matrix
+    (:func:`as_matrix`), the target of :func:`from_9d`."""
+    return as_matrix(q)
+
+
+def from_9d(m: ArrayLike) -> Array:
+    """Unit quaternions ``(..., 4)`` of the special orthogonal projection of any
+    ``m (..., 3, 3)``: the rotation ``R`` nearest ``m`` in the Frobenius norm, ``U diag(1,
+    1, det(U Vᵀ)) Vᵀ`` for the SVD ``m = U Σ Vᵀ`` (Levinson, Esteves, Chen, Snavely,
+    Kanazawa, Rostamizadeh, Makadia, "An analysis of SVD for deep rotation estimation",
+    NeurIPS 2020), then :func:`from_matrix`.
+
+    Differentiable everywhere with finite derivatives of every order: the tangent of the
+    projection is ``R hat(ω)``, ``ω`` solving a 3×3 system whose matrix has eigenvalues
+    ``σ'_i + σ'_j`` (sums of signed singular values, see ``_special_orthogonal_jvp``), not
+    the SVD's own derivative, so coinciding singular values (``m = I``, any rotation, any
+    multiple of one) are fine. Where the projection is not unique (rank ≤ 1, or ``σ₂ =
+    σ₃`` with ``det m < 0``) the value is LAPACK's choice and the derivative is zero. The
+    zero matrix gives the identity.
+    """
+    m = check_matrix(m, "m")
+    return from_matrix(_special_orthogonal(m))
 
 
 # -------------------------------------------------- modified Rodrigues parameters

@@ -59,6 +59,7 @@ FUNCTIONS: dict[str, tuple[str, Callable]] = {
     "right_jacobian_inverse": ("rotvec", rj.right_jacobian_inverse),
     # other inputs
     "from_matrix": ("matrix", lambda m: rj.from_matrix(m.reshape(m.shape[:-1] + (3, 3)))),
+    "from_9d": ("matrix", lambda m: rj.from_9d(m.reshape(m.shape[:-1] + (3, 3)))),
     "vee": ("matrix", lambda m: rj.vee(m.reshape(m.shape[:-1] + (3, 3)))),
     "from_euler_xyz": ("euler", lambda e: rj.from_euler("xyz", e)),
     "from_euler_ZXZ": ("euler", lambda e: rj.from_euler("ZXZ", e)),

@@ -264,3 +264,88 @@ def test_mrp_bad_input():
         rj.from_mrp("mrp")
     with pytest.raises(ValueError, match="q: expected shape"):
         rj.as_mrp(jnp.zeros((2, 3)))
+
+
+# ---------------------------------------------------------------------------- 9D
+
+
+def _projection(m: np.ndarray) -> np.ndarray:
+    """The special orthogonal projection by numpy's SVD (float64)."""
+    u, _, vt = np.linalg.svd(m)
+    u[..., :, 2] *= np.linalg.det(u @ vt)[..., None]
+    return u @ vt
+
+
+def _nine_d_inputs() -> np.ndarray:
+    rng = np.random.default_rng(13)
+    r = np.asarray(rj.as_matrix(jnp.asarray(quats(seed=14, n=20))))
+    return np.concatenate([
+        rng.normal(size=(100, 3, 3)),  # both signs of det
+        r * rng.uniform(0.1, 10, size=(len(r), 1, 1)),  # multiples of rotations, det > 0
+        r + 1e-3 * rng.normal(size=r.shape),  # near rotations
+        np.eye(3)[None] * np.array([1.0, 1e3, 1e-3])[:, None, None],
+    ])
+
+
+def test_from_9d_is_the_svd_projection(dtype):
+    m = _nine_d_inputs()
+    q = rj.from_9d(jnp.asarray(m, dtype))
+    assert q.dtype == dtype and q.shape == (len(m), 4)
+    tol = 1e-12 if dtype == jnp.float64 else 5e-5
+    np.testing.assert_allclose(rj.as_matrix(q), _projection(m), atol=tol)
+    # as_9d is the matrix, and the round trip keeps the rotation
+    qs = jnp.asarray(Q, dtype)
+    np.testing.assert_array_equal(rj.as_9d(qs), rj.as_matrix(qs))
+    assert rot_dist(rj.from_9d(rj.as_9d(qs)), Q) < 8 * TOL[_name(dtype)]
+
+
+@jax.jit
+def _nine_d_derivatives(m):
+    c = jnp.arange(1.0, 10.0, dtype=m.dtype).reshape(3, 3)
+
+    def f(a):
+        return jnp.sum(rj.as_9d(rj.from_9d(a)) * c)
+
+    return (jax.vmap(jax.grad(f))(m), jax.vmap(jax.hessian(f))(m),
+            jax.vmap(jax.jacfwd(rj.from_9d))(m), jax.vmap(jax.jacrev(rj.from_9d))(m))
+
+
+def test_from_9d_derivatives_at_degenerate_inputs(dtype, debug_nans):
+    """Coinciding singular values (I, 2I, rotations), vanishing ones (0, rank 1 and 2),
+    σ₂ = σ₃ with det < 0: every derivative finite; zero where the projection is not
+    unique (the zero matrix, rank 1)."""
+    r = np.asarray(rj.as_matrix(jnp.asarray(quats(seed=15, n=2)[:6])))
+    m = jnp.asarray(np.concatenate([
+        np.stack([np.eye(3), 2 * np.eye(3), np.zeros((3, 3)), np.diag([1.0, 0, 0]),
+                  np.diag([1.0, 1, 0]), np.diag([2.0, 1, -1]), np.diag([3.0, 1, 1e-9])]),
+        r]), dtype)
+    grad, hess, jf, jr = _nine_d_derivatives(m)
+    for d in (grad, hess, jf, jr):
+        assert bool(jnp.all(jnp.isfinite(d)))
+    np.testing.assert_allclose(jf, jr, atol=1e-5 if dtype == jnp.float32 else 1e-12)
+    np.testing.assert_array_equal(grad[2:4], 0.0)
+
+
+def test_from_9d_derivatives_match_finite_differences(x64):
+    rng = np.random.default_rng(16)
+    m = jnp.asarray(np.concatenate([rng.normal(size=(6, 3, 3)), np.eye(3)[None]]))
+    grad, hess, _, _ = _nine_d_derivatives(m)
+    c = jnp.arange(1.0, 10.0).reshape(3, 3)
+
+    def f(a):
+        return jnp.sum(rj.as_9d(rj.from_9d(a)) * c, axis=(-1, -2))
+
+    v = jnp.asarray(rng.normal(size=m.shape))
+    h = 1e-6
+    fd = (f(m + h * v) - f(m - h * v)) / (2 * h)
+    np.testing.assert_allclose(jnp.sum(grad * v, axis=(-1, -2)), fd, rtol=1e-6, atol=1e-8)
+    g = jax.vmap(jax.grad(lambda a: jnp.sum(rj.as_9d(rj.from_9d(a)) * c)))
+    fd2 = (g(m + h * v) - g(m - h * v)) / (2 * h)
+    np.testing.assert_allclose(jnp.einsum("nijkl,nkl->nij", hess, v), fd2, atol=1e-6)
+
+
+def test_from_9d_bad_input():
+    with pytest.raises(ValueError, match="m"):
+        rj.from_9d(jnp.zeros((2, 3, 4)))
+    with pytest.raises(TypeError, match="m"):
+        rj.from_9d("matrix")
