@@ -29,7 +29,7 @@ from rotjax._arrays import (
     stack_matrix,
 )
 from rotjax._lie import _exp, _log
-from rotjax._matrix import _mm, _safe_inverse
+from rotjax._matrix import _det_adjugate, _mm, _safe_inverse
 from rotjax._quat import _hemisphere_sign, _mul, _normalize, _tame
 
 __all__ = [
@@ -464,7 +464,7 @@ def _special_orthogonal(m: Array) -> Array:
     with ``m = U Σ Vᵀ`` and ``d = det(U Vᵀ)`` (the determinant fixed; Levinson et al.
     2020, eq. 1; Umeyama 1991 for the sign)."""
     u, _, vt = jnp.linalg.svd(m, full_matrices=False)
-    d = _det3(u) * _det3(vt)
+    d = _det_adjugate(u)[0] * _det_adjugate(vt)[0]  # ±1
     u = u.at[..., :, 2].multiply(d[..., None])
     return _mm(u, vt)
 
@@ -495,12 +495,6 @@ def _special_orthogonal_jvp(primals, tangents):
     zero = jnp.zeros_like(x)
     omega = stack_matrix(((zero, -z, y), (z, zero, -x), (-y, x, zero)))
     return r, _mm(r, omega)
-
-
-def _det3(a: Array) -> Array:
-    return (a[..., 0, 0] * (a[..., 1, 1] * a[..., 2, 2] - a[..., 1, 2] * a[..., 2, 1])
-            - a[..., 0, 1] * (a[..., 1, 0] * a[..., 2, 2] - a[..., 1, 2] * a[..., 2, 0])
-            + a[..., 0, 2] * (a[..., 1, 0] * a[..., 2, 1] - a[..., 1, 1] * a[..., 2, 0]))
 
 
 def as_9d(q: ArrayLike) -> Array:
