@@ -47,6 +47,8 @@ __all__ = [
     "from_6d",
     "as_9d",
     "from_9d",
+    "as_10d",
+    "from_10d",
     "as_mrp",
     "from_mrp",
     "as_xyzw",
@@ -520,6 +522,77 @@ def from_9d(m: ArrayLike) -> Array:
     """
     m = check_matrix(m, "m")
     return from_matrix(_special_orthogonal(m))
+
+
+# -------------------------------------------------------------------------------- 10D
+
+#: The upper triangle of a symmetric 4×4, row by row: the order of the 10 numbers.
+_TRIU4 = ((0, 0), (0, 1), (0, 2), (0, 3), (1, 1), (1, 2), (1, 3), (2, 2), (2, 3), (3, 3))
+
+
+def _symmetric4(a: Array) -> Array:
+    """``A (..., 4, 4)`` from its upper triangle ``a (..., 10)``, row by row."""
+    c = [a[..., i] for i in range(10)]
+    idx = {ij: n for n, ij in enumerate(_TRIU4)}
+    rows = [[c[idx[(min(i, j), max(i, j))]] for j in range(4)] for i in range(4)]
+    return jnp.stack([jnp.stack(r, -1) for r in rows], -2)
+
+
+@jax.custom_jvp
+def _smallest_eigenvector(m: Array) -> Array:
+    """The unit eigenvector ``q (..., 4)`` of the smallest eigenvalue of the symmetric
+    ``m (..., 4, 4)`` (``eigh``), in the ``w ≥ 0`` hemisphere (:func:`rotjax.canonicalize`)."""
+    _, v = jnp.linalg.eigh(m)
+    q = v[..., :, 0]
+    return q * _hemisphere_sign(q)[..., None]
+
+
+@_smallest_eigenvector.defjvp
+def _smallest_eigenvector_jvp(primals, tangents):
+    """``dq = −(A − λI)⁺ dA q``, the first-order perturbation of a simple eigenvector
+    (``λ = qᵀAq``; the pseudo-inverse on the complement of ``q``), solved as ``−M⁻¹ (I −
+    qqᵀ) dA q`` with ``M = A − λI + qqᵀ`` (regular when ``λ`` is simple), by cofactors.
+    Where ``λ`` is repeated (``M`` singular to working precision) the eigenvector is not
+    unique nor differentiable and the tangent is zero. No derivative of ``eigh`` is taken
+    (infinite at repeated eigenvalues), so higher derivatives stay finite."""
+    (m,), (dm,) = primals, tangents
+    q = _smallest_eigenvector(m)
+    mq = jnp.sum(m * q[..., None, :], -1)
+    lam = jnp.sum(q * mq, -1)
+    eye = jnp.eye(4, dtype=m.dtype)
+    qq = q[..., :, None] * q[..., None, :]
+    shifted = m - lam[..., None, None] * eye + qq
+    inv, _, good = _safe_inverse(shifted)
+    r = jnp.sum(dm * q[..., None, :], -1)  # dA q
+    r = r - q * jnp.sum(q * r, -1)[..., None]
+    dq = -jnp.sum(inv * r[..., None, :], -1)
+    return q, jnp.where(good[..., None], dq, 0.0)
+
+
+def as_10d(q: ArrayLike) -> Array:
+    """A 10D representation ``a (..., 10)`` of rotations ``q (..., 4)``: the upper triangle,
+    row by row, of ``A = I − q̂ q̂ᵀ``, whose smallest eigenvalue (0, the others 1) has the
+    eigenvector ``±q̂`` (``q̂ = q/|q|``), so that ``from_10d(as_10d(q))`` is ``q``'s rotation."""
+    q = _normalize(check_last(q, 4, "q"))
+    a = jnp.eye(4, dtype=q.dtype) - q[..., :, None] * q[..., None, :]
+    return jnp.stack([a[..., i, j] for i, j in _TRIU4], -1)
+
+
+def from_10d(a: ArrayLike) -> Array:
+    """Unit quaternions ``(..., 4)`` from 10 numbers ``a (..., 10)``: the unit eigenvector,
+    in the ``w ≥ 0`` hemisphere, of the smallest eigenvalue of the symmetric 4×4 ``A``
+    whose upper triangle, row by row, is ``a`` (``A = [[a0, a1, a2, a3], [·, a4, a5, a6],
+    [·, ·, a7, a8], [·, ·, ·, a9]]``): the minimizer of ``qᵀ A q`` on the unit sphere
+    (Peretroukhin, Giamou, Rosen, Greene, Roy, Kelly, "A smooth representation of belief
+    over SO(3) for deep rotation learning with uncertainty", RSS 2020).
+
+    Differentiable with finite derivatives of every order: the tangent is the
+    perturbation of a simple eigenvector (``_smallest_eigenvector_jvp``), not ``eigh``'s
+    derivative. Where the smallest eigenvalue is repeated (``A`` a multiple of ``I``, for
+    one) the value is LAPACK's choice and the derivative is zero.
+    """
+    a = check_last(as_float_array(a, "a"), 10, "a", "the upper triangle of a symmetric 4×4")
+    return _smallest_eigenvector(_symmetric4(a))
 
 
 # -------------------------------------------------- modified Rodrigues parameters

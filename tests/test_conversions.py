@@ -349,3 +349,78 @@ def test_from_9d_bad_input():
         rj.from_9d(jnp.zeros((2, 3, 4)))
     with pytest.raises(TypeError, match="m"):
         rj.from_9d("matrix")
+
+
+# --------------------------------------------------------------------------- 10D
+
+
+def _ten_d_inputs() -> np.ndarray:
+    rng = np.random.default_rng(17)
+    q = quats(seed=18, n=10)
+    near = np.asarray(rj.as_10d(jnp.asarray(q))) + 1e-3 * rng.normal(size=(len(q), 10))
+    return np.concatenate([rng.normal(size=(100, 10)), near])
+
+
+def test_from_10d_is_the_smallest_eigenvector(dtype):
+    a = _ten_d_inputs()
+    q = rj.from_10d(jnp.asarray(a, dtype))
+    assert q.dtype == dtype and q.shape == (len(a), 4)
+    m = np.asarray(rj.conversions._symmetric4(jnp.asarray(a)))
+    np.testing.assert_array_equal(m, np.swapaxes(m, -1, -2))
+    _, v = np.linalg.eigh(m)
+    tol = 1e-12 if dtype == jnp.float64 else 1e-4
+    np.testing.assert_allclose(np.abs(np.sum(np.asarray(q, float) * v[..., :, 0], -1)), 1.0,
+                               atol=tol)
+    assert bool(jnp.all(q[..., 0] >= 0))
+    qs = jnp.asarray(Q, dtype)
+    assert rot_dist(rj.from_10d(rj.as_10d(qs)), Q) < 16 * TOL[_name(dtype)]
+
+
+@jax.jit
+def _ten_d_derivatives(a):
+    c = jnp.arange(1.0, 5.0, dtype=a.dtype)
+
+    def f(x):
+        return jnp.sum(rj.from_10d(x) * c)
+
+    return (jax.vmap(jax.grad(f))(a), jax.vmap(jax.hessian(f))(a),
+            jax.vmap(jax.jacfwd(rj.from_10d))(a), jax.vmap(jax.jacrev(rj.from_10d))(a))
+
+
+def test_from_10d_derivatives_at_degenerate_inputs(dtype, debug_nans):
+    """A = 0 and A = I (every eigenvalue repeated), as_10d of the identity, of a half turn
+    (w = 0) and of rotations near π, and random inputs: every derivative finite; zero
+    where the smallest eigenvalue is repeated."""
+    specials = jnp.asarray(quats(seed=19, n=2)[-13:])
+    a = jnp.concatenate([
+        jnp.zeros((1, 10)), jnp.asarray([[1.0, 0, 0, 0, 1, 0, 0, 1, 0, 1]]),
+        rj.as_10d(specials), jnp.asarray(np.random.default_rng(20).normal(size=(4, 10)))
+    ]).astype(dtype)
+    grad, hess, jf, jr = _ten_d_derivatives(a)
+    for d in (grad, hess, jf, jr):
+        assert bool(jnp.all(jnp.isfinite(d)))
+    np.testing.assert_allclose(jf, jr, atol=1e-5 if dtype == jnp.float32 else 1e-12)
+    np.testing.assert_array_equal(grad[:2], 0.0)
+
+
+def test_from_10d_derivatives_match_finite_differences(x64):
+    rng = np.random.default_rng(21)
+    a = jnp.asarray(rng.normal(size=(12, 10)))
+    a = a[np.abs(np.asarray(rj.from_10d(a))[:, 0]) > 0.1]  # away from the w = 0 sign switch
+    grad, hess, _, _ = _ten_d_derivatives(a)
+    c = jnp.arange(1.0, 5.0)
+    f = lambda x: jnp.sum(rj.from_10d(x) * c, -1)  # noqa: E731
+    v = jnp.asarray(rng.normal(size=a.shape))
+    h = 1e-6
+    np.testing.assert_allclose(jnp.sum(grad * v, -1), (f(a + h * v) - f(a - h * v)) / (2 * h),
+                               rtol=1e-6, atol=1e-8)
+    g = jax.vmap(jax.grad(lambda x: jnp.sum(rj.from_10d(x) * c)))
+    np.testing.assert_allclose(jnp.einsum("nij,nj->ni", hess, v),
+                               (g(a + h * v) - g(a - h * v)) / (2 * h), atol=1e-6)
+
+
+def test_from_10d_bad_input():
+    with pytest.raises(ValueError, match="a: expected shape"):
+        rj.from_10d(jnp.zeros((2, 9)))
+    with pytest.raises(TypeError, match="a"):
+        rj.from_10d("ten")
