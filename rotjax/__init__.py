@@ -66,6 +66,7 @@ from rotjax.so3 import (
     right_jacobian_inverse,
     vee,
 )
+from rotjax.wahba import align_vectors
 
 __version__ = "0.1.0"
 
@@ -86,6 +87,8 @@ __all__ = [
     "magnitude",
     "power",
     "approx_equal",
+    # Wahba
+    "align_vectors",
     # losses
     "geodesic_loss",
     "chordal_loss",
