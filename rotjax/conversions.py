@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from rotjax._arrays import (
     Array,
@@ -31,6 +32,9 @@ from rotjax._arrays import (
 from rotjax._lie import _exp, _log
 from rotjax._matrix import _det_adjugate, _mm, _safe_inverse
 from rotjax._quat import _hemisphere_sign, _mul, _normalize, _tame
+
+#: Degrees per radian, for the ``degrees=True`` flags.
+_DEG = 180.0 / np.pi
 
 __all__ = [
     "as_matrix",
@@ -152,8 +156,9 @@ def from_matrix(m: ArrayLike) -> Array:
 # --------------------------------------------------------------- rotation vectors
 
 
-def as_rotvec(q: ArrayLike) -> Array:
-    """Rotation vectors ``r = θ n`` ``(..., 3)``, with ``θ ∈ [0, π]`` (the logarithm map).
+def as_rotvec(q: ArrayLike, degrees: bool = False) -> Array:
+    """Rotation vectors ``r = θ n`` ``(..., 3)``, with ``θ ∈ [0, π]`` (the logarithm map);
+    ``degrees=True``: ``θ`` in degrees, as scipy's flag.
 
     ``q`` is normalized and put in the ``w ≥ 0`` hemisphere first; at exactly θ = π the
     axis sign follows the tie rule of :func:`rotjax.canonicalize`. For a unit ``q`` with
@@ -161,13 +166,17 @@ def as_rotvec(q: ArrayLike) -> Array:
     factor is the series ``2 asin(s)/s = 2 + s²/3 + 3s⁴/20 + 5s⁶/56``.
     """
     q = check_last(q, 4, "q")
-    return _log(q).astype(q.dtype)
+    r = _log(q).astype(q.dtype)
+    return r * _DEG if degrees else r
 
 
-def from_rotvec(r: ArrayLike) -> Array:
+def from_rotvec(r: ArrayLike, degrees: bool = False) -> Array:
     """Unit quaternions ``(cos(θ/2), sin(θ/2)/θ · r)`` of rotation vectors ``(..., 3)`` of
-    any length (the exponential map; ``w`` is negative for θ > π)."""
+    any length (the exponential map; ``w`` is negative for θ > π); ``degrees=True``: the
+    length in degrees, as scipy's flag."""
     r = check_last(r, 3, "r")
+    if degrees:
+        r = r / _DEG
     return _exp(r).astype(r.dtype)
 
 
@@ -281,8 +290,9 @@ def _elementary(axis: int, a: Array) -> Array:
     return stack(*comps)
 
 
-def from_euler(seq: str, angles: ArrayLike) -> Array:
-    """Quaternions ``(..., 4)`` from Euler angles ``(..., 3)`` in radians.
+def from_euler(seq: str, angles: ArrayLike, degrees: bool = False) -> Array:
+    """Quaternions ``(..., 4)`` from Euler angles ``(..., 3)`` in radians (``degrees=True``:
+    degrees, as scipy's flag).
 
     ``seq`` is one of scipy's strings: lower case extrinsic (``"xyz"``: about the fixed
     x, then y, then z, so ``q = q_z ⊗ q_y ⊗ q_x``), upper case intrinsic (``"XYZ"``: about
@@ -294,14 +304,17 @@ def from_euler(seq: str, angles: ArrayLike) -> Array:
         raise _swapped("angles", "an array of shape (..., 3)", angles, "from_euler(seq, angles)")
     axes, extrinsic = _parse_seq(seq, "from_euler(seq, angles)")
     angles = check_last(angles, 3, "angles", "one angle per axis of seq")
+    if degrees:
+        angles = angles / _DEG
     qs = [_elementary(ax, angles[..., i]) for i, ax in enumerate(axes)]
     if extrinsic:
         return _mul(qs[2], _mul(qs[1], qs[0]))
     return _mul(_mul(qs[0], qs[1]), qs[2])
 
 
-def as_euler(q: ArrayLike, seq: str) -> Array:
-    """Euler angles ``(..., 3)`` in radians for scipy's ``seq`` strings.
+def as_euler(q: ArrayLike, seq: str, degrees: bool = False) -> Array:
+    """Euler angles ``(..., 3)`` in radians (``degrees=True``: degrees, as scipy's flag) for
+    scipy's ``seq`` strings.
 
     The quaternion method of Bernardes and Viollet, "Quaternion to Euler angles
     conversion: a direct, general and computationally efficient method", PLoS ONE 17(11),
@@ -367,7 +380,8 @@ def as_euler(q: ArrayLike, seq: str) -> Array:
     # Each angle lies in [−2π, 2π]; one wrap brings it into [−π, π] (±π kept as they are).
     out = [jnp.where(x > jnp.pi, x - 2 * jnp.pi, jnp.where(x < -jnp.pi, x + 2 * jnp.pi, x))
            for x in out]
-    return stack(*out).astype(q.dtype)
+    out = stack(*out).astype(q.dtype)
+    return out * _DEG if degrees else out
 
 
 # --------------------------------------------------------------------------------- 6D

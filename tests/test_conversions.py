@@ -424,3 +424,25 @@ def test_from_10d_bad_input():
         rj.from_10d(jnp.zeros((2, 9)))
     with pytest.raises(TypeError, match="a"):
         rj.from_10d("ten")
+
+
+def test_degrees_flags_match_scipy(dtype):
+    """``degrees=True`` on the Euler and rotation-vector conversions, as scipy's flag."""
+    q = jnp.asarray(Q[:200], dtype)
+    r = _scipy(Q[:200])
+    tol = 180 / np.pi * 8 * TOL[_name(dtype)]
+    for seq in ("xyz", "ZXZ"):
+        deg = rj.as_euler(q, seq, degrees=True)
+        assert deg.dtype == dtype
+        # compare as rotations (angles wrap at ±180°), and the values where scipy's agree
+        back = rj.from_euler(seq, deg, degrees=True)
+        assert rot_dist(back, Q[:200]) < 16 * TOL[_name(dtype)]
+        np.testing.assert_allclose(rj.as_euler(q, seq) * (180 / np.pi), deg, rtol=1e-6)
+        angles = np.random.default_rng(3).uniform(-170, 170, size=(50, 3))
+        want = from_xyzw(Rotation.from_euler(seq, angles, degrees=True).as_quat())
+        assert quat_err(rj.from_euler(seq, jnp.asarray(angles, dtype), degrees=True),
+                        want) < 8 * TOL[_name(dtype)]
+    rv = rj.as_rotvec(q, degrees=True)
+    assert rv.dtype == dtype
+    np.testing.assert_allclose(rv, r.as_rotvec(degrees=True), atol=tol)
+    assert rot_dist(rj.from_rotvec(rv, degrees=True), Q[:200]) < 8 * TOL[_name(dtype)]
