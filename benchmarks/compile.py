@@ -85,6 +85,10 @@ def measure_all(audit: bool) -> list[dict]:
     v = jax.random.normal(key, (N, 3))
     m = rj.as_matrix(q)
     x6 = jax.random.normal(key, (N, 6))
+    m9 = jax.random.normal(key, (N, 3, 3))
+    x10 = jax.random.normal(key, (N, 10))
+    va = jax.random.normal(key, (N // 8, 8, 3))
+    vb = jax.random.normal(jax.random.key(2), (N // 8, 8, 3))
     t = jnp.linspace(0.0, 1.0, N)
     qs = rj.random(key, (N, 5))
     w = jnp.ones((N, 5))
@@ -110,6 +114,9 @@ def measure_all(audit: bool) -> list[dict]:
         ("log_lerp", rj.log_lerp, (p, q, t)),
         ("blend_nlerp (N=5)", rj.blend_nlerp, (qs, w)),
         ("mean_karcher (N=5)", rj.mean_karcher, (qs, w)),
+        ("from_9d", rj.from_9d, (m9,)),
+        ("from_10d", rj.from_10d, (x10,)),
+        ("align_vectors (N=8)", rj.align_vectors, (va, vb)),
         ("grad of mean(distance(from_6d(x), q))", jax.grad(rotjax_loss), (x6, q)),
         ("grad of a hand-written Gram–Schmidt loss", jax.grad(gram_schmidt_loss), (x6, q)),
         ("measure.angular_velocity of slerp (1024 pairs × 16 t)",
