@@ -202,6 +202,17 @@ def check_finite(x: Array, name: str) -> None:
         )
 
 
+def check_pair(
+    a: ArrayLike, b: ArrayLike, na: str, nb: str, sa: int, sb: int
+) -> tuple[Array, Array]:
+    """:func:`check_last` on both (trailing sizes ``sa``, ``sb``), then their batch shapes
+    checked to broadcast; names in the errors."""
+    a = check_last(a, sa, na)
+    b = check_last(b, sb, nb)
+    broadcast_batch((na, a.shape[:-1]), (nb, b.shape[:-1]))
+    return a, b
+
+
 def check_increasing(x: Array, name: str) -> None:
     """On concrete values, raise ValueError unless the 1-D ``x`` is strictly increasing,
     naming the argument and the first pair out of order."""

@@ -99,3 +99,8 @@ def _angle(q: Array) -> Array:
     s = safe_sqrt(x * x + y * y + z * z)
     # |w| as sign(w)·w: the zero subgradient at w = 0 (θ = π), where jnp.abs gives 1.
     return 2.0 * safe_atan2(s, jnp.sign(w) * w)
+
+
+def _distance(p: Array, q: Array) -> Array:
+    """The geodesic distance, the angle of ``p* ⊗ q`` (:func:`rotjax.distance`)."""
+    return _angle(_mul(_conj(p), q))

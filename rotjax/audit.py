@@ -39,7 +39,7 @@ import numpy as np
 
 from rotjax import _data, affine, dualquat, measure
 from rotjax._lie import _log
-from rotjax._quat import _angle, _conj, _mul
+from rotjax._quat import _distance
 from rotjax.blend import blend_log, blend_nlerp
 from rotjax.conversions import as_matrix, from_matrix
 from rotjax.interpolate import expmap_lerp, log_lerp, nlerp, nlerp_retime, onlerp, slerp
@@ -250,7 +250,7 @@ def _alexa_is_expmap(q0: jax.Array, q1: jax.Array, ts: jax.Array) -> jax.Array:
     ``ts``."""
     a = jax.vmap(lambda t: _alexa_lerp(q0, q1, t))(ts)
     b = jax.vmap(lambda t: log_lerp(q0, q1, t, "none"))(ts)
-    return jnp.max(_angle(_mul(_conj(a), b)))
+    return jnp.max(_distance(a, b))
 
 
 SPLINE_TRACKS = (("small steps", 10.0, 30.0), ("medium steps", 30.0, 90.0),

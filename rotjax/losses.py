@@ -27,17 +27,11 @@ cone; what Gauss–Newton and averaging methods assume) and saturates at ``8`` f
 
 from __future__ import annotations
 
-from rotjax._arrays import Array, ArrayLike, broadcast_batch, check_last
-from rotjax._quat import _angle, _conj, _dot, _mul, _normalize
+from rotjax._arrays import Array, ArrayLike, check_pair
+from rotjax._quat import _dot, _normalize
+from rotjax.quaternion import distance
 
 __all__ = ["geodesic_loss", "chordal_loss"]
-
-
-def _pair(p: ArrayLike, q: ArrayLike) -> tuple[Array, Array]:
-    p = check_last(p, 4, "p")
-    q = check_last(q, 4, "q")
-    broadcast_batch(("p", p.shape[:-1]), ("q", q.shape[:-1]))
-    return p, q
 
 
 def geodesic_loss(p: ArrayLike, q: ArrayLike) -> Array:
@@ -45,8 +39,7 @@ def geodesic_loss(p: ArrayLike, q: ArrayLike) -> Array:
     :func:`rotjax.distance` (``2·atan2(|vec(p* ⊗ q)|, |w(p* ⊗ q)|)``). Gradient of size 1
     per radian wherever ``0 < θ < π``; at ``θ = 0`` and ``θ = π`` (cones) a subgradient, zero
     where ``p* ⊗ q`` is exact (module docstring)."""
-    p, q = _pair(p, q)
-    return _angle(_mul(_conj(p), q))
+    return distance(p, q)
 
 
 def chordal_loss(p: ArrayLike, q: ArrayLike) -> Array:
@@ -54,6 +47,6 @@ def chordal_loss(p: ArrayLike, q: ArrayLike) -> Array:
     (``p̂ = p/|p|``; a zero quaternion reads as the identity, as in
     :func:`rotjax.normalize`). Smooth everywhere, zero gradient at ``θ = 0`` and ``π``
     (module docstring)."""
-    p, q = _pair(p, q)
+    p, q = check_pair(p, q, "p", "q", 4, 4)
     c = _dot(_normalize(p), _normalize(q))
     return 8.0 * (1.0 - c * c)

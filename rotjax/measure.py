@@ -26,7 +26,7 @@ import numpy as np
 
 from rotjax._arrays import Array, ArrayLike, as_float_array, safe_atan2, safe_sqrt, split3
 from rotjax._kinematics import _check_frame, _q_and_omega, rates, velocity
-from rotjax._quat import _angle, _conj, _dot, _mul, _normalize
+from rotjax._quat import _distance, _dot, _normalize
 
 __all__ = [
     "angular_velocity",
@@ -123,7 +123,7 @@ def _distance_to_arc(p: Array, qa: Array, qb: Array) -> Array:
         psi = safe_atan2(sign * y, sign * x)
         th = jnp.where(degenerate, 0.0, jnp.clip(psi, 0.0, phi))
         a = jnp.cos(th)[..., None] * qa + jnp.sin(th)[..., None] * e
-        dist = _angle(_mul(_conj(a), p))
+        dist = _distance(a, p)
         best = dist if best is None else jnp.minimum(best, dist)
     return best
 
@@ -151,7 +151,7 @@ def geodesic_deviation(
     dev = jax.vmap(lambda p: _distance_to_arc(p, qa, qb))(ps)
     speeds = _norm3(omega)
     length = jnp.tensordot(w, speeds, axes=(0, 0)) * jnp.sign(t1 - t0)
-    geo = _angle(_mul(_conj(qa), qb))
+    geo = _distance(qa, qb)
     # "0" within rounding (8 eps rad): conj(q) ⊗ q is not exactly the identity with FMAs.
     tiny = 8.0 * float(jnp.finfo(length.dtype).eps)
     moved = geo > tiny
@@ -217,6 +217,6 @@ def commutativity_error(
 
     def one(p):
         out = _normalize(blend(jnp.take(qs, p, axis=-2), jnp.take(weights, p, axis=-1)))
-        return _angle(_mul(_conj(ref), out))
+        return _distance(ref, out)
 
     return jnp.max(jax.vmap(one)(perms), axis=0)

@@ -20,10 +20,21 @@ from rotjax._arrays import (
     as_float_array,
     broadcast_batch,
     check_last,
+    check_pair,
     is_concrete,
 )
 from rotjax._lie import _exp, _log
-from rotjax._quat import _angle, _conj, _dot, _hemisphere_sign, _mul, _norm2, _normalize, _rotate
+from rotjax._quat import (
+    _angle,
+    _conj,
+    _distance,
+    _dot,
+    _hemisphere_sign,
+    _mul,
+    _norm2,
+    _normalize,
+    _rotate,
+)
 
 __all__ = [
     "multiply",
@@ -43,20 +54,13 @@ __all__ = [
 ]
 
 
-def _check_pair(a: ArrayLike, b: ArrayLike, na: str, nb: str, sa: int, sb: int):
-    a = check_last(a, sa, na)
-    b = check_last(b, sb, nb)
-    broadcast_batch((na, a.shape[:-1]), (nb, b.shape[:-1]))
-    return a, b
-
-
 def multiply(p: ArrayLike, q: ArrayLike) -> Array:
     """Hamilton product ``p ⊗ q``: the rotation that applies ``q`` first, then ``p``.
 
     Shapes ``(..., 4)`` and ``(..., 4)`` broadcast to ``(..., 4)``.
     ``as_matrix(multiply(p, q)) == as_matrix(p) @ as_matrix(q)``.
     """
-    p, q = _check_pair(p, q, "p", "q", 4, 4)
+    p, q = check_pair(p, q, "p", "q", 4, 4)
     return _mul(p, q)
 
 
@@ -100,7 +104,7 @@ def rotate(q: ArrayLike, v: ArrayLike) -> Array:
     ``rotate(q, v) == as_matrix(q) @ v``. ``q`` must be a unit quaternion (a non-unit one
     also scales; normalize first if unsure).
     """
-    q, v = _check_pair(q, v, "q", "v", 4, 3)
+    q, v = check_pair(q, v, "q", "v", 4, 3)
     return _rotate(q, v)
 
 
@@ -124,7 +128,7 @@ def random(key: Array, shape: tuple[int, ...] | int = (), dtype: Any = None) -> 
 
 def dot(p: ArrayLike, q: ArrayLike) -> Array:
     """4D dot product ``p · q``; shapes ``(..., 4)`` broadcast to ``(...)``."""
-    p, q = _check_pair(p, q, "p", "q", 4, 4)
+    p, q = check_pair(p, q, "p", "q", 4, 4)
     return _dot(p, q)
 
 
@@ -144,8 +148,8 @@ def distance(p: ArrayLike, q: ArrayLike) -> Array:
     ``2·atan2(|vec(p* ⊗ q)|, |w(p* ⊗ q)|)`` (docs/conventions.md); invariant under ``p → −p``
     and ``q → −q``; zero subgradient at 0 and π (see :func:`angle`).
     """
-    p, q = _check_pair(p, q, "p", "q", 4, 4)
-    return _angle(_mul(_conj(p), q))
+    p, q = check_pair(p, q, "p", "q", 4, 4)
+    return _distance(p, q)
 
 
 #: ``magnitude(q)``: scipy's name for the rotation angle; the same function as :func:`angle`.
@@ -181,11 +185,11 @@ def approx_equal(p: ArrayLike, q: ArrayLike, atol: float | None = None) -> Array
     roundings of one rotation is a few eps, since the distance takes ``atan2`` of the
     vector part, exact to rounding near 0). Not differentiable (a comparison).
     """
-    p, q = _check_pair(p, q, "p", "q", 4, 4)
+    p, q = check_pair(p, q, "p", "q", 4, 4)
     dtype = jnp.result_type(p.dtype, q.dtype)
     if atol is None:
         atol = max(1e-8, 16.0 * float(jnp.finfo(dtype).eps))
     atol = as_float_array(atol, "atol")
     if is_concrete(atol) and not bool(jnp.all(atol >= 0)):
         raise ValueError(f"atol: expected a tolerance >= 0 radians, got {atol}")
-    return _angle(_mul(_conj(p), q)) <= atol
+    return _distance(p, q) <= atol

@@ -17,7 +17,7 @@ from rotjax._arrays import Array, ArrayLike, cross3, is_concrete, split3
 from rotjax._banded import BlockBanded
 from rotjax._lie import _exp, _jacobian, _log, _slopes
 from rotjax._neighbors import _unflip
-from rotjax._quat import _angle, _conj, _mul
+from rotjax._quat import _conj, _distance, _mul
 from rotjax.spline._base import (
     AbstractSpline,
     check_boundary,
@@ -410,7 +410,7 @@ class C2Spline(AbstractSpline):
         ends = check_end_velocities(end_velocities, boundary, batch, keys.dtype)
         keys, delta, h, (w, ok, res), coeffs = _build(times, keys, ends, boundary, max_steps)
         if boundary == "periodic" and is_concrete(keys):
-            gap = float(jnp.max(_angle(_mul(_conj(keys[..., 0, :]), keys[..., -1, :]))))
+            gap = float(jnp.max(_distance(keys[..., 0, :], keys[..., -1, :])))
             if gap > 1e3 * float(jnp.finfo(keys.dtype).eps) ** 0.5:
                 raise ValueError(
                     "keys: boundary='periodic' expects the last key to be the first key's "
