@@ -17,9 +17,17 @@ are finite at repeated eigenvalues.
 from __future__ import annotations
 
 import jax.numpy as jnp
+import numpy as np
 
-from rotjax._arrays import Array, ArrayLike, as_float_array, broadcast_batch, check_last
-from rotjax._arrays import safe_sqrt as _safe_sqrt
+from rotjax._arrays import (
+    Array,
+    ArrayLike,
+    as_float_array,
+    broadcast_batch,
+    check_last,
+    is_concrete,
+    safe_sqrt,
+)
 from rotjax._quat import _normalize, _rotate
 from rotjax.conversions import _smallest_eigenvector
 
@@ -33,8 +41,8 @@ def _minimal_rotation(a: Array, b: Array) -> Array:
     for a zero vector, the identity."""
     ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
     bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
-    na = _safe_sqrt(ax * ax + ay * ay + az * az)
-    nb = _safe_sqrt(bx * bx + by * by + bz * bz)
+    na = safe_sqrt(ax * ax + ay * ay + az * az)
+    nb = safe_sqrt(bx * bx + by * by + bz * bz)
     w = na * nb + ax * bx + ay * by + az * bz
     cx, cy, cz = by * az - bz * ay, bz * ax - bx * az, bx * ay - by * ax
     scale = na * nb
@@ -83,11 +91,8 @@ def align_vectors(
         if w.shape[-1:] != (n,):
             raise ValueError(f"weights: expected shape (..., N) with N = {n}, got shape "
                              f"{w.shape}")
-        try:
-            if not bool(jnp.all(w >= 0)):
-                raise ValueError("weights: expected non-negative weights, got a negative one")
-        except TypeError:  # traced: not checked
-            pass
+        if is_concrete(w) and np.any(np.asarray(w) < 0):  # traced: not checked
+            raise ValueError("weights: expected non-negative weights, got a negative one")
         dtype = jnp.result_type(dtype, w.dtype)
     broadcast_batch(("a", a.shape[:-2]), ("b", b.shape[:-2]), ("weights", w.shape[:-1]))
     a, b, w = a.astype(dtype), b.astype(dtype), w.astype(dtype)
@@ -104,5 +109,5 @@ def align_vectors(
         k = jnp.concatenate([top, bottom], -2)
         q = _smallest_eigenvector(-k)
     r = a - _rotate(q[..., None, :], b)
-    rssd = _safe_sqrt(jnp.sum(w * jnp.sum(r * r, -1), -1))
+    rssd = safe_sqrt(jnp.sum(w * jnp.sum(r * r, -1), -1))
     return q, rssd
