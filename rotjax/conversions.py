@@ -32,6 +32,7 @@ from rotjax._arrays import (
 from rotjax._lie import _exp, _log
 from rotjax._matrix import _det_adjugate, _mm, _safe_inverse
 from rotjax._quat import _hemisphere_sign, _mul, _normalize, _tame
+from rotjax.so3 import hat, vee
 
 #: Degrees per radian, for the ``degrees=True`` flags.
 _DEG = 180.0 / np.pi
@@ -500,17 +501,12 @@ def _special_orthogonal_jvp(primals, tangents):
     rt = jnp.swapaxes(r, -1, -2)
     p = _mm(rt, m)
     p = 0.5 * (p + jnp.swapaxes(p, -1, -2))
-    b = _mm(rt, dm)
-    b = b - jnp.swapaxes(b, -1, -2)
-    bv = jnp.stack([b[..., 2, 1], b[..., 0, 2], b[..., 1, 0]], -1)
+    bv = 2.0 * vee(_mm(rt, dm))  # vee(Rᵀ dm − dmᵀ R)
     tr = p[..., 0, 0] + p[..., 1, 1] + p[..., 2, 2]
     k = tr[..., None, None] * jnp.eye(3, dtype=m.dtype) - p
     inv, _, good = _safe_inverse(k)
     w = jnp.where(good[..., None], jnp.sum(inv * bv[..., None, :], -1), 0.0)
-    x, y, z = w[..., 0], w[..., 1], w[..., 2]
-    zero = jnp.zeros_like(x)
-    omega = stack_matrix(((zero, -z, y), (z, zero, -x), (-y, x, zero)))
-    return r, _mm(r, omega)
+    return r, _mm(r, hat(w))
 
 
 def as_9d(q: ArrayLike) -> Array:
