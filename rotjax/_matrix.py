@@ -4,6 +4,17 @@ Private kernels for :mod:`rotjax.affine` and :mod:`rotjax._banded`: products as 
 sums of ``n`` outer products and inverses by cofactors, so that a batch of small matrices
 compiles to fused element-wise loops on every backend, instead of a loop of tiny LAPACK or
 GEMM calls (several times slower on CPU for 3×3 and 4×4).
+
+**Two layouts.** Every kernel takes ``lead=False``: matrices ``(..., n, n)``, the batch
+first, as everywhere in rotjax. With ``lead=True`` they are ``(n, n, ...)``, the
+components first and the batch last, so that each entry ``m[r, k]`` is one contiguous
+batch vector and the unrolled arithmetic is plain vector arithmetic. :mod:`rotjax.affine`
+iterates in that layout: its expm and logm run 2.5–3× faster on 1 500 matrices than in
+the trailing one (``benchmarks/affine.py``). Products stay outer products in both
+layouts: written entry by entry (``n²`` sums), they ran about 25 % faster in the lead
+layout but took 2.6× as long to compile (one measurement, on :mod:`rotjax.affine`'s
+``expm`` and ``logm``). The cofactor arithmetic is written once, on nested lists of
+entries (:func:`_entries`, :func:`_assemble`).
 """
 
 from __future__ import annotations
@@ -13,46 +24,78 @@ import jax.numpy as jnp
 from rotjax._arrays import Array
 
 
-def _mm(a: Array, b: Array) -> Array:
-    """``a @ b`` for ``(..., n, m) @ (..., m, p)``: ``Σ_k a[:, k] b[k, :]``, unrolled."""
+def _entries(m: Array, lead: bool = False) -> list[list[Array]]:
+    """``m``'s entries as nested lists ``[r][k]`` of batch arrays."""
+    rows, cols = (m.shape[0], m.shape[1]) if lead else (m.shape[-2], m.shape[-1])
+    if lead:
+        return [[m[r, k] for k in range(cols)] for r in range(rows)]
+    return [[m[..., r, k] for k in range(cols)] for r in range(rows)]
+
+
+def _assemble(rows: list[list[Array]], lead: bool = False) -> Array:
+    """The inverse of :func:`_entries`."""
+    if lead:
+        return jnp.stack([jnp.stack(r) for r in rows])
+    return jnp.stack([jnp.stack(r, -1) for r in rows], -2)
+
+
+def _batch(v: Array, lead: bool = False) -> Array:
+    """A per-matrix value ``(...)`` shaped to broadcast against the matrices."""
+    return v if lead else v[..., None, None]
+
+
+def _mm(a: Array, b: Array, lead: bool = False) -> Array:
+    """``a @ b`` for ``(..., n, m) @ (..., m, p)`` (with ``lead``, ``(n, m, ...) @
+    (m, p, ...)``): ``Σ_k a[:, k] b[k, :]``, unrolled as ``m`` outer products."""
+    if lead:
+        out = a[:, 0][:, None] * b[0][None]
+        for k in range(1, a.shape[1]):
+            out = out + a[:, k][:, None] * b[k][None]
+        return out
     out = a[..., :, 0:1] * b[..., 0:1, :]
     for k in range(1, a.shape[-1]):
         out = out + a[..., :, k : k + 1] * b[..., k : k + 1, :]
     return out
 
 
-def _eye_like(a: Array) -> Array:
-    return jnp.broadcast_to(jnp.eye(a.shape[-1], dtype=a.dtype), a.shape)
+def _eye_like(a: Array, lead: bool = False) -> Array:
+    """The identity, or with ``a`` non-square the ``eye(rows, cols)``, broadcast to ``a``."""
+    if lead:
+        eye = jnp.eye(a.shape[0], a.shape[1], dtype=a.dtype)
+        return jnp.broadcast_to(eye.reshape(a.shape[:2] + (1,) * (a.ndim - 2)), a.shape)
+    return jnp.broadcast_to(jnp.eye(a.shape[-2], a.shape[-1], dtype=a.dtype), a.shape)
 
 
-def _norm1(a: Array) -> Array:
+def _norm1(a: Array, lead: bool = False) -> Array:
     """The 1-norm (largest column sum of ``|a|``), ``(...)``."""
+    if lead:
+        return jnp.max(jnp.sum(jnp.abs(a), axis=0), axis=0)
     return jnp.max(jnp.sum(jnp.abs(a), axis=-2), axis=-1)
 
 
-def _det_adjugate(m: Array) -> tuple[Array, Array]:
+def _det_adjugate(m: Array, lead: bool = False) -> tuple[Array, Array]:
     """``(det m, adj m)`` for n = 3 or 4 (``m⁻¹ = adj m / det m``), by cofactors."""
-    n = m.shape[-1]
-    if n == 3:
-        a, b, c = m[..., 0, 0], m[..., 0, 1], m[..., 0, 2]
-        d, e, f = m[..., 1, 0], m[..., 1, 1], m[..., 1, 2]
-        g, h, i = m[..., 2, 0], m[..., 2, 1], m[..., 2, 2]
+    n = m.shape[0] if lead else m.shape[-1]
+    if n not in (3, 4):
+        raise ValueError(f"expected 3×3 or 4×4 matrices, got {n}×{n}")
+    det, rows = _det_adjugate_entries(_entries(m, lead))
+    return det, _assemble(rows, lead)
+
+
+def _det_adjugate_entries(a: list[list[Array]]) -> tuple[Array, list[list[Array]]]:
+    """:func:`_det_adjugate` on entries ``a[r][k]``."""
+    if len(a) == 3:
+        (a_, b, c), (d, e, f), (g, h, i) = a
         co = (e * i - f * h, f * g - d * i, d * h - e * g)
-        adj = jnp.stack(
-            [
-                jnp.stack([co[0], c * h - b * i, b * f - c * e], -1),
-                jnp.stack([co[1], a * i - c * g, c * d - a * f], -1),
-                jnp.stack([co[2], b * g - a * h, a * e - b * d], -1),
-            ],
-            -2,
-        )
-        return a * co[0] + b * co[1] + c * co[2], adj
-    if n != 4:
-        raise ValueError(f"expected 3×3 or 4×4 matrices, got {m.shape[-2:]}")
+        rows = [
+            [co[0], c * h - b * i, b * f - c * e],
+            [co[1], a_ * i - c * g, c * d - a_ * f],
+            [co[2], b * g - a_ * h, a_ * e - b * d],
+        ]
+        return a_ * co[0] + b * co[1] + c * co[2], rows
     # The 2×2 minors of the top two rows (s) and of the bottom two rows (c): the
     # Laplace expansion along the first two rows (e.g. Eberly, "The Laplace expansion
     # theorem: computing the determinants and inverses of matrices", 2008).
-    a = [[m[..., r, k] for k in range(4)] for r in range(4)]
     s0 = a[0][0] * a[1][1] - a[1][0] * a[0][1]
     s1 = a[0][0] * a[1][2] - a[1][0] * a[0][2]
     s2 = a[0][0] * a[1][3] - a[1][0] * a[0][3]
@@ -92,46 +135,47 @@ def _det_adjugate(m: Array) -> tuple[Array, Array]:
             a[2][0] * s3 - a[2][1] * s1 + a[2][2] * s0,
         ],
     ]
-    return det, jnp.stack([jnp.stack(r, -1) for r in rows], -2)
+    return det, rows
 
 
-def _inverse(m: Array) -> Array:
-    """``m⁻¹`` for n = 3 or 4 by cofactors; ``jnp.linalg.inv`` for other sizes."""
-    if m.shape[-1] not in (3, 4):
+def _inverse(m: Array, lead: bool = False) -> Array:
+    """``m⁻¹`` for n = 3 or 4 by cofactors; ``jnp.linalg.inv`` for other sizes
+    (trailing layout only)."""
+    if not lead and m.shape[-1] not in (3, 4):
         return jnp.linalg.inv(m)
-    det, adj = _det_adjugate(m)
-    return adj / det[..., None, None]
+    det, adj = _det_adjugate(m, lead)
+    return adj / _batch(det, lead)
 
 
-def _safe_inverse(m: Array) -> tuple[Array, Array, Array]:
+def _safe_inverse(m: Array, lead: bool = False) -> tuple[Array, Array, Array]:
     """``(m⁻¹, det m, good)``: ``good (...)`` is False where ``m`` is singular to working
     precision squared (``|det m| ≤ eps²·‖m‖₁ⁿ``: the inverse's entries stay below
     ``1/(eps² ‖m‖₁)``), and there the identity is returned instead, so that no inf or
     NaN enters an iteration (or its derivatives). Nearly singular matrices pass: an
     iteration must judge its own convergence."""
-    det, adj = _det_adjugate(m)
-    n = m.shape[-1]
+    det, adj = _det_adjugate(m, lead)
+    n = m.shape[0] if lead else m.shape[-1]
     eps = float(jnp.finfo(m.dtype).eps)
-    good = jnp.abs(det) > eps * eps * _norm1(m) ** n
+    good = jnp.abs(det) > eps * eps * _norm1(m, lead) ** n
     good = good & jnp.isfinite(det)
-    safe = jnp.where(good, det, 1.0)[..., None, None]
-    return jnp.where(good[..., None, None], adj / safe, _eye_like(m)), det, good
+    safe = _batch(jnp.where(good, det, 1.0), lead)
+    return jnp.where(_batch(good, lead), adj / safe, _eye_like(m, lead)), det, good
 
 
-
-def _max_imag_eig3(m: Array) -> Array:
+def _max_imag_eig3(m: Array, lead: bool = False) -> Array:
     """The largest ``|Im λ|`` over the eigenvalues of real 3×3 ``m``, ``(...)``: 0 when all
     are real. From the characteristic polynomial ``λ³ − t₁λ² + t₂λ − t₃`` shifted to
     ``x³ + px + q`` (``λ = x + t₁/3``): with ``D = q²/4 + p³/27 > 0`` there is one real
     root and a pair ``−(u + v)/2 ± i (√3/2)(u − v)``, ``u, v = ∛(−q/2 ± √D)`` (Cardano);
     otherwise all roots are real."""
-    t1 = m[..., 0, 0] + m[..., 1, 1] + m[..., 2, 2]
+    e = _entries(m, lead)
+    t1 = e[0][0] + e[1][1] + e[2][2]
     t2 = (
-        m[..., 0, 0] * m[..., 1, 1] - m[..., 0, 1] * m[..., 1, 0]
-        + m[..., 0, 0] * m[..., 2, 2] - m[..., 0, 2] * m[..., 2, 0]
-        + m[..., 1, 1] * m[..., 2, 2] - m[..., 1, 2] * m[..., 2, 1]
+        e[0][0] * e[1][1] - e[0][1] * e[1][0]
+        + e[0][0] * e[2][2] - e[0][2] * e[2][0]
+        + e[1][1] * e[2][2] - e[1][2] * e[2][1]
     )
-    t3 = _det_adjugate(m)[0]
+    t3 = _det_adjugate_entries(e)[0]
     p = t2 - t1 * t1 / 3.0
     q = -2.0 * t1**3 / 27.0 + t1 * t2 / 3.0 - t3
     d = q * q / 4.0 + p**3 / 27.0

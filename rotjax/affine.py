@@ -105,10 +105,53 @@ def _check_square(m: ArrayLike, name: str) -> Array:
     return arr
 
 
-def _affine_rows(m: Array) -> Array:
-    """``(...)`` True where a 4×4 ``m`` has last row exactly ``0 0 0 1``."""
-    last = m[..., 3, :]
-    return jnp.all(last == jnp.asarray([0.0, 0.0, 0.0, 1.0], m.dtype), axis=-1)
+def _last_row(m: Array, value: float) -> Array:
+    """``(...)`` True where a 4×4 ``m (4, 4, ...)`` (components first) has last row
+    exactly ``0 0 0 value``."""
+    return (m[3, 0] == 0) & (m[3, 1] == 0) & (m[3, 2] == 0) & (m[3, 3] == value)
+
+
+# ------------------------------------------------------------------ the batch layout
+
+_CHUNK = 1024  # matrices per kernel call: the iterations' working set stays in cache
+
+
+def _to_lead(x: Array) -> Array:
+    return jnp.moveaxis(x, 0, -1) if x.ndim == 3 else x
+
+
+def _from_lead(y: Array) -> Array:
+    return jnp.moveaxis(y, -1, 0) if y.ndim == 3 else y
+
+
+def _batched(kernel, x: Array, pad: float):
+    """``kernel`` on ``x (..., r, c)`` in the components-first layout of
+    :mod:`rotjax._matrix` (``lead``): the batch is flattened and transposed to
+    ``(r, c, B)``; above :data:`_CHUNK` matrices it is split into equal chunks (padded
+    with ``pad × eye``) run one after another (``lax.map``), so that an iteration's operands stay
+    in cache (the 10⁶ rows of ``benchmarks/affine.py``) and each chunk iterates only as
+    long as its slowest member. ``kernel`` returns matrices ``(r', c', B)`` and per-matrix
+    values ``(B,)``; they come back as ``(..., r', c')`` and ``(...)``."""
+    batch, core = x.shape[:-2], x.shape[-2:]
+    flat = x.reshape((-1,) + core)
+    size = flat.shape[0]
+
+    def run(chunk):
+        lead = jax.lax.optimization_barrier(_to_lead(chunk))
+        return jax.tree.map(_from_lead, kernel(lead))
+
+    if size <= _CHUNK:
+        out = run(flat)
+    else:
+        count = -(-size // _CHUNK)
+        each = -(-size // count)  # equal chunks, at most count − 1 matrices of padding
+        fill = pad * jnp.eye(*core, dtype=x.dtype)
+        fill = jnp.broadcast_to(fill, (count * each - size,) + core)
+        chunks = jnp.concatenate([flat, fill]).reshape((count, each) + core)
+        out = jax.tree.map(
+            lambda y: y.reshape((count * each,) + y.shape[2:])[:size], jax.lax.map(run, chunks)
+        )
+    return jax.tree.map(lambda y: y.reshape(batch + y.shape[1:]), out)
 
 
 # ------------------------------------------------------------------- the exponential
@@ -124,23 +167,23 @@ def _taylor(dtype) -> tuple[int, float]:
     return (16, 0.8) if jnp.finfo(dtype).bits == 64 else (16, 2.0)
 
 
-def _expm_impl(x: Array) -> Array:
-    """Scaling and squaring (Moler and Van Loan, "Nineteen dubious ways to compute the
-    exponential of a matrix, twenty-five years later", SIAM Review 45(1), 2003, §3):
-    ``e^X = (T_m(X/2^s))^{2^s}`` with ``s`` the smallest integer making ``‖X/2^s‖₁ ≤ θ``
-    (per matrix) and ``T_m`` the Taylor polynomial of :func:`_taylor`, evaluated by
-    Paterson–Stockmeyer with ``X², X³, X⁴`` and Horner in ``X⁴``; then ``max s`` masked
-    squarings over the batch."""
-    m, theta = _taylor(x.dtype)
-    norm = _norm1(x)
-    s = jnp.ceil(jnp.log2(jnp.maximum(norm, 1e-300 if x.dtype == jnp.float64 else 1e-30)
-                          / theta))
-    s = jnp.clip(s, 0, 1000).astype(jnp.int32)
-    y = x * jnp.exp2(-s.astype(x.dtype))[..., None, None]
-    eye = _eye_like(y)
-    y2 = _mm(y, y)
-    y3 = _mm(y2, y)
-    y4 = _mm(y2, y2)
+def _scaling(x: Array, norm: Array) -> Array:
+    """``s (...)``: the smallest integer ``≥ 0`` with ``norm / 2^s ≤ θ`` (:func:`_taylor`)."""
+    theta = _taylor(x.dtype)[1]
+    tiny = 1e-300 if x.dtype == jnp.float64 else 1e-30
+    s = jnp.ceil(jnp.log2(jnp.maximum(norm, tiny) / theta))
+    return jnp.clip(s, 0, 1000).astype(jnp.int32)
+
+
+def _taylor_ps(y: Array, eye: Array, mul, m: int) -> Array:
+    """``T_m(Y) = Σ_{k ≤ m} Y^k / k!`` by Paterson–Stockmeyer (Higham 2008, §4.4.3): the
+    powers ``Y², Y³, Y⁴``, then Horner in ``Y⁴`` over blocks of four terms, the top block
+    starting as ``B₃ + c_m Y⁴`` (no product by a multiple of the identity): 6 products
+    for m = 16. ``mul(a, p, c)`` multiplies a power ``a`` by ``p``, whose identity part is
+    ``c I`` (the block form of :func:`_expm_affine` needs it; the dense form ignores it)."""
+    y2 = mul(y, y, 0.0)
+    y3 = mul(y2, y, 0.0)
+    y4 = mul(y2, y2, 0.0)
     powers = (eye, y, y2, y3)
     coef = [1.0 / float(math.factorial(k)) for k in range(m + 1)]
 
@@ -151,16 +194,76 @@ def _expm_impl(x: Array) -> Array:
                 acc = acc + coef[4 * j + i] * powers[i]
         return acc
 
-    nblocks = m // 4  # the top block is the single term c_m X^m = c_m (X⁴)^(m/4)
-    p = coef[m] * eye
-    for j in range(nblocks - 1, -1, -1):
-        p = block(j) + _mm(y4, p)
-    s_max = jnp.max(s) if s.ndim else s
+    top = m // 4 - 1  # the top block; the single term c_m (Y⁴)^(m/4) rides on it
+    p = block(top) + coef[m] * y4
+    for j in range(top - 1, -1, -1):
+        p = block(j) + mul(y4, p, coef[4 * (j + 1)])
+    return p
+
+
+def _expm_dense(x: Array) -> Array:
+    """Scaling and squaring (Moler and Van Loan, "Nineteen dubious ways to compute the
+    exponential of a matrix, twenty-five years later", SIAM Review 45(1), 2003, §3) on
+    ``x (n, n, B)`` (components first): ``e^X = (T_m(X/2^s))^{2^s}`` with ``s`` the
+    smallest integer making ``‖X/2^s‖₁ ≤ θ`` (per matrix) and ``T_m`` the Taylor
+    polynomial of :func:`_taylor` (:func:`_taylor_ps`); then ``max s`` masked squarings
+    over the batch."""
+    m, _ = _taylor(x.dtype)
+    s = _scaling(x, _norm1(x, True))
+    y = x * jnp.exp2(-s.astype(x.dtype))
+    p = _taylor_ps(y, _eye_like(y, True), lambda a, b, c: _mm(a, b, True), m)
 
     def square(i, p):
-        return jnp.where((i < s)[..., None, None], _mm(p, p), p)
+        return jnp.where(i < s, _mm(p, p, True), p)
 
-    return jax.lax.fori_loop(0, s_max, square, p)
+    return jax.lax.fori_loop(0, jnp.max(s), square, p)
+
+
+def _expm_affine(top: Array) -> Array:
+    """The exponential of ``X = [[A, B], [0, 0]]`` (``A`` 3×3, ``B`` 3×c) from its top
+    rows ``top = [A | B] (3, 3 + c, B)`` (components first); returns the top rows
+    ``[e^A | φ(A) B]`` of ``e^X = [[e^A, φ(A) B], [0, I]]``, ``φ(A) = Σ_k A^k/(k+1)!``.
+
+    The scaling and squaring of :func:`_expm_dense` on the block form: a power of ``X``
+    keeps the zero bottom rows, so a product of ``X^i`` with ``[[P, Q], [0, c I]]`` has
+    top rows ``A_i [P | Q] + [0 | c B_i]`` (a 3×3 by 3×(3 + c) product: 36 of the 64
+    multiplications of a 4×4 one for c = 1), and the square of ``[[P, Q], [0, I]]`` has
+    top rows ``[P² | P Q + Q]``. ``‖X‖₁`` is the 1-norm of ``top``."""
+    m, _ = _taylor(top.dtype)
+    s = _scaling(top, _norm1(top, True))
+    y = top * jnp.exp2(-s.astype(top.dtype))
+
+    def mul(a, p, c):
+        out = _mm(a[:, :3], p, True)
+        return out if c == 0.0 else out.at[:, 3:].add(c * a[:, 3:])
+
+    p = _taylor_ps(y, _eye_like(y, True), mul, m)
+
+    def square(i, p):
+        return jnp.where(i < s, _mm(p[:, :3], p, True).at[:, 3:].add(p[:, 3:]), p)
+
+    return jax.lax.fori_loop(0, jnp.max(s), square, p)
+
+
+def _expm_kernel(x: Array) -> Array:
+    """``e^X`` for ``x (n, n, B)``: a chunk of 4×4 matrices whose last rows are all 0 (the
+    logarithms of affine transforms, Alexa's case) takes the block form
+    :func:`_expm_affine` (``lax.cond`` on the chunk; its last row is exactly
+    ``0 0 0 1``), any other the dense :func:`_expm_dense`."""
+    if x.shape[0] != 4:
+        return _expm_dense(x)
+
+    def affine(x):
+        top = _expm_affine(x[:3])
+        last = jnp.zeros_like(x[3:]).at[0, 3].set(1.0)
+        return jnp.concatenate([top, last])
+
+    return jax.lax.cond(jnp.all(_last_row(x, 0.0)), affine, _expm_dense, x)
+
+
+def _expm_impl(x: Array) -> Array:
+    """``e^X`` for ``x (..., n, n)``."""
+    return _batched(_expm_kernel, x, 0.0)
 
 
 # ------------------------------------------------------------------- the logarithm
@@ -186,10 +289,14 @@ _SQRT_GIVE_UP = (8, 0.1)
 _ROOTS = 40  # square roots at most (a stretch of 10^±300 needs about 12)
 
 
+def _finite(m: Array) -> Array:
+    return jnp.all(jnp.isfinite(m), axis=(0, 1))
+
+
 def _sqrtm_db(a: Array) -> tuple[Array, Array]:
-    """Principal square root by the scaled Denman–Beavers iteration (Denman and Beavers
-    1976; Higham 2008, eq. 6.28): ``Y₀ = A``, ``Z₀ = I``,
-    ``Y ← ½(μY + μ⁻¹Z⁻¹)``, ``Z ← ½(μZ + μ⁻¹Y⁻¹)`` with determinant scaling
+    """Principal square root of ``a (n, n, B)`` (components first) by the scaled
+    Denman–Beavers iteration (Denman and Beavers 1976; Higham 2008, eq. 6.28): ``Y₀ = A``,
+    ``Z₀ = I``, ``Y ← ½(μY + μ⁻¹Z⁻¹)``, ``Z ← ½(μZ + μ⁻¹Y⁻¹)`` with determinant scaling
     ``μ = |det Y det Z|^{−1/(2n)}`` while far from convergence; ``Y → A^{1/2}``,
     ``Z → A^{−1/2}``. Returns ``(Y, converged)``; converged once the relative change of
     ``Y`` is at the dtype's rounding level (below ``8n·eps``, or below ``√eps`` and no
@@ -201,23 +308,23 @@ def _sqrtm_db(a: Array) -> tuple[Array, Array]:
     ``eps/δ`` only. Where ``A`` has an eigenvalue on the closed negative real axis there
     is no real principal root: an iterate becomes singular or the iteration never
     settles (given up after :data:`_SQRT_GIVE_UP`), and ``converged`` is False."""
-    n = a.shape[-1]
+    n = a.shape[0]
     eps = float(jnp.finfo(a.dtype).eps)
     tol = 8 * n * eps
 
     def body(carry):
         k, y, z, change, prev, good = carry
-        yi, dy, ok_y = _safe_inverse(y)
-        zi, dz, ok_z = _safe_inverse(z)
+        yi, dy, ok_y = _safe_inverse(y, True)
+        zi, dz, ok_z = _safe_inverse(z, True)
         scale = (change > 1e-2) & ok_y & ok_z
         mu = jnp.where(scale, jnp.abs(dy * dz), 1.0) ** (-1.0 / (2 * n))
-        mu = mu[..., None, None]
         y_new = 0.5 * (mu * y + zi / mu)
         z_new = 0.5 * (mu * z + yi / mu)
         active = ~_settled(change, prev, tol, eps) & good
-        new_change = _norm1(y_new - y) / jnp.maximum(_norm1(y_new), float(jnp.finfo(a.dtype).tiny))
-        y = jnp.where(active[..., None, None], y_new, y)
-        z = jnp.where(active[..., None, None], z_new, z)
+        tiny = float(jnp.finfo(a.dtype).tiny)
+        new_change = _norm1(y_new - y, True) / jnp.maximum(_norm1(y_new, True), tiny)
+        y = jnp.where(active, y_new, y)
+        z = jnp.where(active, z_new, z)
         prev = jnp.where(active, change, prev)
         change = jnp.where(active, new_change, change)
         stuck = (k + 1 >= _SQRT_GIVE_UP[0]) & (change > _SQRT_GIVE_UP[1])
@@ -228,10 +335,10 @@ def _sqrtm_db(a: Array) -> tuple[Array, Array]:
         k, _, _, change, prev, good = carry
         return (k < _SQRT_STEPS) & jnp.any(~_settled(change, prev, tol, eps) & good)
 
-    inf = jnp.full(a.shape[:-2], jnp.inf, a.dtype)
-    start = (0, a, _eye_like(a), inf, inf, jnp.ones(a.shape[:-2], bool))
+    inf = jnp.full(a.shape[2:], jnp.inf, a.dtype)
+    start = (0, a, _eye_like(a, True), inf, inf, jnp.ones(a.shape[2:], bool))
     _, y, _, change, prev, good = jax.lax.while_loop(cond, body, start)
-    return y, _settled(change, prev, tol, eps) & good & jnp.all(jnp.isfinite(y), axis=(-1, -2))
+    return y, _settled(change, prev, tol, eps) & good & _finite(y)
 
 
 def _sqrtm_product(a: Array) -> tuple[Array, Array]:
@@ -240,25 +347,24 @@ def _sqrtm_product(a: Array) -> tuple[Array, Array]:
     ``Y ← ½ μ Y (I + μ⁻²M⁻¹)``, ``μ = |det M|^{−1/(2n)}``, until ``M = I`` — one inverse a
     step instead of two. Its cancellation near eigenvalues at −1 (see :func:`_sqrtm_db`)
     cannot occur there: a principal root's eigenvalues have arguments in (−π/2, π/2).
-    Returns ``(Y, converged)``."""
-    n = a.shape[-1]
-    eye = _eye_like(a)
+    ``a (n, n, B)``; returns ``(Y, converged)``."""
+    n = a.shape[0]
+    eye = _eye_like(a, True)
     eps = float(jnp.finfo(a.dtype).eps)
     tol = 8 * n * eps
 
     def body(carry):
         k, m, y, dist, prev, good = carry
-        minv, det, ok_inv = _safe_inverse(m)
+        minv, det, ok_inv = _safe_inverse(m, True)
         mu = jnp.where((dist > 1e-2) & ok_inv, jnp.abs(det), 1.0) ** (-1.0 / (2 * n))
-        mu = mu[..., None, None]
         mu2 = mu * mu
         m_new = 0.5 * (eye + 0.5 * (mu2 * m + minv / mu2))
-        y_new = 0.5 * mu * _mm(y, eye + minv / mu2)
+        y_new = 0.5 * mu * _mm(y, eye + minv / mu2, True)
         active = ~_settled(dist, prev, tol, eps) & good
-        m = jnp.where(active[..., None, None], m_new, m)
-        y = jnp.where(active[..., None, None], y_new, y)
+        m = jnp.where(active, m_new, m)
+        y = jnp.where(active, y_new, y)
         prev = jnp.where(active, dist, prev)
-        dist = jnp.where(active, _norm1(m - eye), dist)
+        dist = jnp.where(active, _norm1(m - eye, True), dist)
         stuck = (k + 1 >= _SQRT_GIVE_UP[0]) & (dist > _SQRT_GIVE_UP[1])
         good = good & (ok_inv | ~active) & ~stuck & jnp.isfinite(dist)
         return k + 1, m, y, dist, prev, good
@@ -267,85 +373,152 @@ def _sqrtm_product(a: Array) -> tuple[Array, Array]:
         k, _, _, dist, prev, good = carry
         return (k < _SQRT_STEPS) & jnp.any(~_settled(dist, prev, tol, eps) & good)
 
-    inf = jnp.full(a.shape[:-2], jnp.inf, a.dtype)
-    start = (0, a, a, _norm1(a - eye), inf, jnp.ones(a.shape[:-2], bool))
+    inf = jnp.full(a.shape[2:], jnp.inf, a.dtype)
+    start = (0, a, a, _norm1(a - eye, True), inf, jnp.ones(a.shape[2:], bool))
     _, _, y, dist, prev, good = jax.lax.while_loop(cond, body, start)
-    return y, _settled(dist, prev, tol, eps) & good & jnp.all(jnp.isfinite(y), axis=(-1, -2))
+    return y, _settled(dist, prev, tol, eps) & good & _finite(y)
+
+
+def _alpha(x: Array) -> Array:
+    """``α₂(X) = max(‖X²‖₁^{1/2}, ‖X³‖₁^{1/3}) ≤ ‖X‖₁`` for ``x (n, n, B)``: the Padé
+    error ``Σ_{k ≥ 2m+1} c_k X^k`` of :func:`_logm_dense` is bounded by
+    ``Σ |c_k| α₂^k`` (Al-Mohy and Higham, SIAM J. Matrix Anal. Appl. 31(3), 2009,
+    Thm. 4.2, for ``p(p − 1) ≤ 2m + 1``; used for the logarithm by Al-Mohy and Higham
+    2012), the scalar error at ``−α₂``: so ``α₂ ≤ θ`` is as safe as ``‖X‖₁ ≤ θ`` and
+    often needs a root fewer (for a rotation, ``‖X‖₁`` exceeds the spectral radius by
+    up to √3)."""
+    x2 = _mm(x, x, True)
+    x3 = _mm(x2, x, True)
+    return jnp.maximum(jnp.sqrt(_norm1(x2, True)), jnp.cbrt(_norm1(x3, True)))
 
 
 def _settled(change: Array, prev: Array, tol: float, eps: float) -> Array:
     return (change <= tol) | ((change <= eps**0.5) & (change > 0.25 * prev))
 
 
-def _logm_impl(a: Array) -> tuple[Array, Array]:
+def _logm_dense(a: Array, t: Array | None = None) -> tuple[Array, Array]:
     """Inverse scaling and squaring (Kenney and Laub 1989; Higham 2001; Al-Mohy and
     Higham, "Improved inverse scaling and squaring algorithms for the matrix logarithm",
     SIAM J. Sci. Comput. 34(4), 2012; Alexa used the same scheme with Denman–Beavers
-    roots): take ``k`` square roots until ``‖A^{1/2^k} − I‖₁ ≤ θ``, then
-    ``log A = 2^k log(I + X)``, ``X = A^{1/2^k} − I``, by the Gauss–Legendre form of the
-    ``[m/m]`` Padé approximant, ``log(I + X) = Σ_j w_j X (I + x_j X)⁻¹`` (nodes ``x_j``
-    and weights ``w_j`` on [0, 1]). Returns ``(log A, ok)``; where not ok, zeros."""
-    n = a.shape[-1]
+    roots) on ``a (n, n, B)`` (components first): take ``k`` square roots until
+    ``‖A^{1/2^k} − I‖₁ ≤ θ``, then ``log A = 2^k log(I + X)``, ``X = A^{1/2^k} − I``, by
+    the Gauss–Legendre form of the ``[m/m]`` Padé approximant,
+    ``log(I + X) = Σ_j w_j X (I + x_j X)⁻¹`` (nodes ``x_j`` and weights ``w_j`` on
+    [0, 1]). Returns ``(log A, ok)``; where not ok, zeros.
+
+    With ``t (3, c, B)`` (n = 3) it is the logarithm of the block transform
+    ``T = [[A, t], [0, I]]``, returned as its top rows ``[L | w]`` (the bottom rows are
+    0): each root ``[[S, u], [0, I]]`` of ``T`` has ``S = A^{1/2}`` and
+    ``u = (S + I)⁻¹ t``, and with ``X = [[B, b], [0, 0]]`` the Padé terms are
+    ``X (I + x X)⁻¹ = [[B C, C b], [0, 0]]``, ``C = (I + x B)⁻¹`` (using
+    ``I − x B C = C``). The translation does not count in the roots' distance to the
+    identity: the error of a function of a block triangular matrix in its off-diagonal
+    block is that of a divided difference on the diagonal blocks' spectra (Higham 2008,
+    Thm. 4.12), so the roots stop as for ``A`` alone: fewer, 3×3 roots instead of 4×4
+    ones. The residual check is then made on the whole transform (the block form of
+    :func:`_expm_affine`)."""
+    n = a.shape[0]
     m, theta = _log_pade(a.dtype)
-    eye = _eye_like(a)
-    det = _det_adjugate(a)[0]
-    start_ok = (det > 0) & jnp.all(jnp.isfinite(a), axis=(-1, -2))
+    eye = _eye_like(a, True)
+    det = _det_adjugate(a, True)[0]
+    start_ok = (det > 0) & _finite(a)
+    if t is None:
+        t = jnp.zeros_like(a[:, :0])
+
+    def halve(root, u, active):  # the translation of a root of [[S, u], [0, I]]
+        if u.shape[1] == 0:
+            return u
+        return jnp.where(active, _mm(_inverse(root + eye, True), u, True), u)
 
     def cond(carry):
-        k, x, kk, near, good = carry
+        k, x, u, kk, near, good = carry
         return (k < _ROOTS) & jnp.any(~near & good)
 
     def body(carry):
-        k, x, kk, near, good = carry
-        root, ok = _sqrtm_product(jnp.where((near | ~good)[..., None, None], eye, x))
+        k, x, u, kk, near, good = carry
+        root, ok = _sqrtm_product(jnp.where(near | ~good, eye, x))
         active = ~near & good
-        x = jnp.where(active[..., None, None], root, x)
+        x = jnp.where(active, root, x)
+        u = halve(x, u, active)
         kk = kk + active.astype(kk.dtype)
         good = good & (ok | ~active)
-        near = near | (_norm1(x - eye) <= theta)
-        return k + 1, x, kk, near, good
+        near = near | (_alpha(x - eye) <= theta)
+        return k + 1, x, u, kk, near, good
 
-    x0 = jnp.where(start_ok[..., None, None], a, eye)
-    near0 = _norm1(x0 - eye) <= theta
+    x0 = jnp.where(start_ok, a, eye)
+    near0 = _alpha(x0 - eye) <= theta
     # the first root by the two-inverse form (accurate near eigenvalues at −1), the rest
     # by the product form
-    root, ok1 = _sqrtm_db(jnp.where(near0[..., None, None], eye, x0))
-    x1 = jnp.where(near0[..., None, None], x0, root)
+    root, ok1 = _sqrtm_db(jnp.where(near0, eye, x0))
+    x1 = jnp.where(near0, x0, root)
+    u1 = halve(x1, t, ~near0)
     good1 = start_ok & (ok1 | near0)
     kk1 = (~near0).astype(jnp.int32)
-    near1 = near0 | (_norm1(x1 - eye) <= theta)
-    _, x, kk, near, good = jax.lax.while_loop(cond, body, (0, x1, kk1, near1, good1))
+    near1 = near0 | (_alpha(x1 - eye) <= theta)
+    _, x, u, kk, near, good = jax.lax.while_loop(cond, body, (0, x1, u1, kk1, near1, good1))
     ok = good & near
-    xm = jnp.where(ok[..., None, None], x - eye, 0.0)
+    xm = jnp.where(ok, jnp.concatenate([x - eye, u], axis=1), 0.0)
     nodes, weights = np.polynomial.legendre.leggauss(m)
     nodes, weights = (nodes + 1.0) / 2.0, weights / 2.0  # on [0, 1]
     nodes, weights = jnp.asarray(nodes, a.dtype), jnp.asarray(weights, a.dtype)
 
     def node(j, acc):  # a loop, not unrolled: one compiled body for every node
-        return acc + weights[j] * _mm(_inverse(eye + nodes[j] * xm), xm)
+        c = _inverse(eye + nodes[j] * xm[:, :n], True)
+        term = _mm(xm[:, :n], c, True)
+        if xm.shape[1] > n:
+            term = jnp.concatenate([term, _mm(c, xm[:, n:], True)], axis=1)
+        return acc + weights[j] * term
 
     acc = jax.lax.fori_loop(0, m, node, jnp.zeros_like(xm))
-    out = acc * jnp.exp2(kk.astype(a.dtype))[..., None, None]
-    ok = ok & jnp.all(jnp.isfinite(out), axis=(-1, -2))
+    out = acc * jnp.exp2(kk.astype(a.dtype))
+    ok = ok & _finite(out)
     # Within a margin of the branch cut (|Im λ| = π: a half turn, up to rounding) the
     # logarithm is ill-posed and the iteration loses its accuracy: flagged. Checked on
     # the 3×3 linear part (exact for 3×3 and affine 4×4 input, whose log's last row is 0).
     margin = float(jnp.finfo(a.dtype).eps) ** 0.25
-    imag = _max_imag_eig3(out[..., :3, :3])
-    check = _affine_rows(a) if n == 4 else jnp.ones(a.shape[:-2], bool)
+    imag = _max_imag_eig3(out[:3, :3], True)
+    check = _last_row(a, 1.0) if n == 4 else jnp.ones(a.shape[2:], bool)
     ok = ok & ~(check & (imag > np.pi - margin))
     # and a logarithm must reproduce its matrix (near the cut, in float32, the roots can
     # settle on a wrong matrix): ‖e^L − A‖₁ ≤ √eps ‖A‖₁
-    resid = _norm1(_expm_impl(out) - a)
-    ok = ok & (resid <= float(jnp.finfo(a.dtype).eps) ** 0.5 * _norm1(a))
-    out = jnp.where(ok[..., None, None], out, 0.0)
+    if t.shape[1] == 0:
+        out = out[:, :n]
+        resid = _norm1(_expm_kernel(out) - a, True)
+        scale = _norm1(a, True)
+    else:
+        whole = jnp.concatenate([a, t], axis=1)
+        resid = _norm1(_expm_affine(out) - whole, True)
+        cols = jnp.sum(jnp.abs(whole), axis=0)  # the 1-norm of [[A, t], [0, I]]
+        scale = jnp.max(cols.at[n:].add(1.0), axis=0)
+    ok = ok & (resid <= float(jnp.finfo(a.dtype).eps) ** 0.5 * scale)
+    out = jnp.where(ok, out, 0.0)
     if n == 4:
         # exactly 0 in value for affine input, with the derivative of the computed row
         # (so that a perturbation off the affine set still has its derivative)
-        last = out[..., 3, :]
-        zeroed = out.at[..., 3, :].set(last - jax.lax.stop_gradient(last))
-        out = jnp.where(_affine_rows(a)[..., None, None], zeroed, out)
+        last = out[3]
+        zeroed = out.at[3].set(last - jax.lax.stop_gradient(last))
+        out = jnp.where(_last_row(a, 1.0), zeroed, out)
     return out, ok
+
+
+def _logm_affine(a: Array) -> tuple[Array, Array]:
+    """The logarithm of affine ``a = [[M, t], [0, 1]] (4, 4, B)`` (components first):
+    :func:`_logm_dense` of the 3×3 ``M`` carrying ``t``, the bottom row 0."""
+    top, ok = _logm_dense(a[:3, :3], a[:3, 3:])
+    return jnp.concatenate([top, jnp.zeros_like(a[3:])]), ok
+
+
+def _logm_kernel(a: Array) -> tuple[Array, Array]:
+    """``(log a, ok)`` for ``a (n, n, B)``: a chunk of affine 4×4 transforms (last rows
+    all ``0 0 0 1``) by :func:`_logm_affine`, any other by :func:`_logm_dense`."""
+    if a.shape[0] != 4:
+        return _logm_dense(a)
+    return jax.lax.cond(jnp.all(_last_row(a, 1.0)), _logm_affine, _logm_dense, a)
+
+
+def _logm_impl(a: Array) -> tuple[Array, Array]:
+    """``(log a, ok)`` for ``a (..., n, n)``."""
+    return _batched(_logm_kernel, a, 1.0)
 
 
 # ------------------------------------------------------- derivatives (custom_jvp)
@@ -354,13 +527,16 @@ def _logm_impl(a: Array) -> tuple[Array, Array]:
 def _expm_frechet(x: Array) -> Array:
     """The Fréchet derivative of the exponential at every ``x (..., n, n)`` as a linear
     map ``K (..., n², n²)`` on row-major ``vec``: ``vec L_exp(X, E) = K vec E``, by ``n²``
-    forward-mode passes through :func:`_expm_impl` (whose derivative is that of a
+    forward-mode passes through :func:`_expm_dense` (whose derivative is that of a
     polynomial and its squarings: the exact derivative to rounding)."""
     n = x.shape[-1]
     basis = jnp.eye(n * n, dtype=x.dtype).reshape(n * n, n, n)
 
+    def dense(y):  # not the block form: a tangent may leave the affine set
+        return _batched(_expm_dense, y, 0.0)
+
     def one(e):
-        return jax.jvp(_expm_impl, (x,), (jnp.broadcast_to(e, x.shape),))[1]
+        return jax.jvp(dense, (x,), (jnp.broadcast_to(e, x.shape),))[1]
 
     cols = jax.vmap(one)(basis)  # (n², ..., n, n): cols[kl] = L_exp(X, E_kl)
     cols = jnp.moveaxis(cols, 0, -1)  # (..., n, n, n²)

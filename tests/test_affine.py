@@ -79,6 +79,48 @@ def test_3x3_and_large_norms(x64):
     )
 
 
+def test_general_4x4_mixed_batches_and_chunks(transforms, dtype, monkeypatch):
+    """A batch of affine transforms takes the block form (3×3 roots carrying the
+    translation), any other batch the dense 4×4 iteration: both match scipy, agree with
+    each other on the affine entries of a mixed batch (whose last rows stay exact)."""
+    tol = TOL[_name(dtype)]
+    aff = transforms[:5]
+    general = aff.copy()
+    general[:, 3, :3] = 0.1 * np.random.default_rng(11).normal(size=(5, 3))
+    general = general[[_has_real_log(x) for x in general]]
+    mixed = np.concatenate([aff, general])  # 8 or fewer: one bucket shape
+    log, ok = affine.logm(jnp.asarray(mixed, dtype), return_ok=True)
+    assert bool(np.all(ok))
+    ref = np.stack([sl.logm(x).real for x in mixed])
+    np.testing.assert_allclose(np.asarray(log, float), ref, atol=10 * tol, rtol=0)
+    alone = affine.logm(jnp.asarray(aff, dtype))
+    np.testing.assert_allclose(np.asarray(log)[:5], np.asarray(alone), atol=10 * tol, rtol=0)
+    np.testing.assert_array_equal(np.asarray(log)[:5, 3], 0.0)
+    out = affine.expm(log)
+    np.testing.assert_allclose(np.asarray(out, float), mixed, atol=10 * tol, rtol=10 * tol)
+    np.testing.assert_array_equal(np.asarray(out)[:5, 3], [[0.0, 0.0, 0.0, 1.0]] * 5)
+
+
+def test_batches_split_into_chunks(monkeypatch):
+    """Above ``_CHUNK`` matrices the batch runs in equal chunks (padded): the result,
+    matrices and per-matrix values, is the unsplit one, in the batch's shape."""
+    from rotjax._matrix import _mm, _norm1
+
+    def kernel(a):
+        return _mm(a, a, True), _norm1(a, True)
+
+    x = jnp.asarray(np.random.default_rng(12).normal(size=(2, 5, 3, 3)), jnp.float32)
+    sq, norm = affine._batched(kernel, x, 1.0)
+    monkeypatch.setattr(affine, "_CHUNK", 4)  # 10 matrices: 3 chunks of 4, 2 padding
+    sq4, norm4 = affine._batched(kernel, x, 1.0)
+    assert sq4.shape == (2, 5, 3, 3) and norm4.shape == (2, 5)
+    np.testing.assert_allclose(np.asarray(sq4), np.asarray(x @ x), rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(sq4), np.asarray(sq), rtol=1e-6, atol=0)
+    np.testing.assert_allclose(np.asarray(norm4), np.asarray(norm), rtol=1e-6, atol=0)
+    expect = np.max(np.sum(np.abs(np.asarray(x)), axis=-2), axis=-1)
+    np.testing.assert_allclose(np.asarray(norm4), expect, rtol=1e-6)
+
+
 def test_rotations_log_is_hat_of_rotvec(dtype):
     """On rotations the principal log is ``hat(θ n)`` for θ < π, including near 0 (exactly
     0: the zero matrix) and near π; within ``eps^{1/4}`` of π it is flagged (module
