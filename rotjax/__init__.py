@@ -39,7 +39,15 @@ from rotjax.conversions import (
     from_xyzw,
     log,
 )
-from rotjax.interpolate import expmap_lerp, log_lerp, nlerp, nlerp_retime, onlerp, slerp
+from rotjax.interpolate import (
+    expmap_lerp,
+    log_lerp,
+    mrp_lerp,
+    nlerp,
+    nlerp_retime,
+    onlerp,
+    slerp,
+)
 from rotjax.losses import chordal_loss, geodesic_loss
 from rotjax.neighborhood import align, expmap_neighbors, expmap_unwrap, unflip
 from rotjax.quaternion import (
@@ -127,6 +135,7 @@ __all__ = [
     "nlerp_retime",
     "expmap_lerp",
     "log_lerp",
+    "mrp_lerp",
     # neighborhoods
     "align",
     "unflip",

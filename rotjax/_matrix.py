@@ -9,12 +9,11 @@ GEMM calls (several times slower on CPU for 3×3 and 4×4).
 first, as everywhere in rotjax. With ``lead=True`` they are ``(n, n, ...)``, the
 components first and the batch last, so that each entry ``m[r, k]`` is one contiguous
 batch vector and the unrolled arithmetic is plain vector arithmetic. :mod:`rotjax.affine`
-iterates in that layout: its expm and logm run 2.5–3× faster on 1 500 matrices than in
-the trailing one (``benchmarks/affine.py``). Products stay outer products in both
-layouts: written entry by entry (``n²`` sums), they ran about 25 % faster in the lead
-layout but took 2.6× as long to compile (one measurement, on :mod:`rotjax.affine`'s
-``expm`` and ``logm``). The cofactor arithmetic is written once, on nested lists of
-entries (:func:`_entries`, :func:`_assemble`).
+iterates in that layout (README, "Transforms", for what it gained). Products stay outer
+products in both layouts: written entry by entry (``n²`` sums), they ran about 25 %
+faster in the lead layout but took 2.6× as long to compile (one measurement, on
+:mod:`rotjax.affine`'s ``expm`` and ``logm``). The cofactor arithmetic is written once,
+on nested lists of entries (:func:`_entries`, :func:`_assemble`).
 """
 
 from __future__ import annotations

@@ -42,7 +42,15 @@ from rotjax._lie import _log
 from rotjax._quat import _distance
 from rotjax.blend import blend_log, blend_nlerp
 from rotjax.conversions import as_matrix, from_matrix
-from rotjax.interpolate import expmap_lerp, log_lerp, nlerp, nlerp_retime, onlerp, slerp
+from rotjax.interpolate import (
+    expmap_lerp,
+    log_lerp,
+    mrp_lerp,
+    nlerp,
+    nlerp_retime,
+    onlerp,
+    slerp,
+)
 
 __all__ = ["audit", "AuditResult", "METHODS", "PAIRS", "format_markdown"]
 
@@ -132,6 +140,9 @@ METHODS: tuple[Method, ...] = (
            "blend_log", _EXPMAP_CLAIMS),
     Method("log_lerp alexa", lambda a, b, t: log_lerp(a, b, t, "alexa"), blend_log,
            "blend_log", _EXPMAP_CLAIMS),
+    # modified Rodrigues parameters: a rational map of the kind the seed's §7 points to
+    # ("see also the Rational Map papers"), not in its table
+    Method("mrp_lerp", mrp_lerp, _chain(mrp_lerp), "chain of mrp_lerps", (None, None, None)),
     # Alexa's operators on the rotation matrices (rotjax.affine): the seed's §3 says
     # this is exponential-map interpolation, so its claims are expmap's
     Method("affine.lerp (Alexa, matrices)", _alexa_lerp, _alexa_combine, "affine.combine",

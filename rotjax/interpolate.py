@@ -63,10 +63,11 @@ from rotjax._arrays import (
 )
 from rotjax._lie import _exp, _log
 from rotjax._quat import _dot, _normalize
+from rotjax.conversions import as_mrp, from_mrp
 from rotjax.counterexamples import alexa_neighbors
 from rotjax.neighborhood import expmap_neighbors
 
-__all__ = ["slerp", "nlerp", "onlerp", "nlerp_retime", "expmap_lerp", "log_lerp"]
+__all__ = ["slerp", "nlerp", "onlerp", "nlerp_retime", "expmap_lerp", "log_lerp", "mrp_lerp"]
 
 NEIGHBORHOODS = ("shortest", "none", "alexa")
 
@@ -368,3 +369,30 @@ def log_lerp(q0: ArrayLike, q1: ArrayLike, t: ArrayLike, neighborhood: str = "sh
         r0, r1 = alexa_neighbors(r0, r1)
     tt = t[..., None]
     return _exp((1.0 - tt) * r0 + tt * r1)
+
+
+def mrp_lerp(q0: ArrayLike, q1: ArrayLike, t: ArrayLike) -> Array:
+    """Linear interpolation of modified Rodrigues parameters (:func:`rotjax.as_mrp`),
+    ``(..., 4)``: ``from_mrp((1 − t) p0 + t p1)``.
+
+    ``p0 = as_mrp(q0)`` is the shorter MRP of ``q0`` (``|p0| ≤ 1``); ``p1`` is whichever
+    of ``q1``'s pair, ``a = as_mrp(q1)`` or its shadow ``−a/|a|²`` (the MRP of ``−q1``),
+    lies closer to ``p0``: the shadow-set neighbourhood rule (Schaub and Junkins,
+    "Analytical mechanics of space systems", §3.8), the MRP counterpart of
+    :func:`log_lerp`'s ``"shortest"``. Comparing ``|s − p0|² < |a − p0|²`` times
+    ``|a|² > 0`` gives the division-free test ``1 + 2 a·p0 (1 + |a|²) < |a|⁴``, never true
+    for ``|a|² ≪ 1`` (a shadow far away). The path through MRP space is a straight line
+    and ``from_mrp`` is rational, so it is smooth everywhere, but neither geodesic nor
+    constant speed unless ``p0 ∥ p1`` (``rotjax audit`` measures both). ``t = 0`` gives
+    ``q0`` and ``t = 1`` ``q1`` as rotations, with the signs that ``from_mrp`` gives
+    (``w ≥ 0`` at ``t = 0``).
+    """
+    q0, q1, t = _prepare(q0, q1, t)
+    p0, a = as_mrp(q0), as_mrp(q1)
+    (px, py, pz), (ax, ay, az) = split3(p0), split3(a)
+    aa = ax * ax + ay * ay + az * az
+    ap = ax * px + ay * py + az * pz
+    shadow = 1.0 + 2.0 * ap * (1.0 + aa) < aa * aa
+    k = jnp.where(shadow, -1.0 / jnp.where(shadow, aa, 1.0), 1.0)
+    u = 1.0 - t
+    return from_mrp(stack(u * px + t * k * ax, u * py + t * k * ay, u * pz + t * k * az))

@@ -7,12 +7,20 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from _cases import from_xyzw, quat_err, to_xyzw, unit
+from _cases import from_xyzw, quat_err, quat_from_axis_angle, to_xyzw, unit
 from scipy.spatial.transform import Rotation, Slerp
 
 import rotjax as rj
 from rotjax import _fits
-from rotjax.interpolate import expmap_lerp, log_lerp, nlerp, nlerp_retime, onlerp, slerp
+from rotjax.interpolate import (
+    expmap_lerp,
+    log_lerp,
+    mrp_lerp,
+    nlerp,
+    nlerp_retime,
+    onlerp,
+    slerp,
+)
 
 RNG = np.random.default_rng(42)
 
@@ -168,7 +176,9 @@ def _grad_cases(dtype):
     return [(jnp.asarray(a, dtype), jnp.asarray(b, dtype)) for a, b in pairs]
 
 
-@pytest.mark.parametrize("name", ["slerp", "slerp_long", "nlerp", "onlerp", "retime", "log_lerp"])
+@pytest.mark.parametrize(
+    "name", ["slerp", "slerp_long", "nlerp", "onlerp", "retime", "log_lerp", "mrp_lerp"]
+)
 def test_gradients_finite_at_equal_and_opposite_keys(name, dtype, debug_nans):
     fn = {
         "slerp": lambda a, b, t: slerp(a, b, t),
@@ -177,6 +187,7 @@ def test_gradients_finite_at_equal_and_opposite_keys(name, dtype, debug_nans):
         "onlerp": lambda a, b, t: onlerp(a, b, t),
         "retime": lambda a, b, t: nlerp_retime(a, b, t)[..., None],
         "log_lerp": lambda a, b, t: log_lerp(a, b, t),
+        "mrp_lerp": lambda a, b, t: mrp_lerp(a, b, t),
     }[name]
     c = jnp.asarray([0.3, -0.5, 0.7, 0.2], dtype)
 
@@ -288,6 +299,47 @@ def test_log_lerp_neighborhoods(x64):
     alexa = log_lerp(q0, q1, t, "alexa")
     assert alexa.shape == (9, 4)
     assert np.all(np.isfinite(alexa))
+
+
+def _mrp_lerp_scipy(q0, q1, t):
+    """The shadow-set rule by brute force on scipy's MRPs: of ``q1``'s MRP and its shadow,
+    the one nearer ``q0``'s; the straight line; scipy's ``from_mrp``."""
+    p0 = Rotation.from_quat(to_xyzw(q0)).as_mrp()
+    a = Rotation.from_quat(to_xyzw(q1)).as_mrp()
+    aa = np.sum(a * a, -1, keepdims=True)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        shadow = -a / aa
+    near = np.linalg.norm(shadow - p0, axis=-1) < np.linalg.norm(a - p0, axis=-1)
+    p1 = np.where(near[:, None] & (aa > 0), shadow, a)
+    p = (1 - t)[:, None] * p0 + t[:, None] * p1
+    return from_xyzw(Rotation.from_mrp(p).as_quat())
+
+
+def test_mrp_lerp_matches_scipy_and_its_neighborhood_rule(dtype):
+    """Against the brute-force rule on scipy's MRPs, on random pairs and the shells (the
+    identity, near it, near and at half turns, keys a half turn apart), both signs of
+    ``q1``; the endpoints; a common axis gives the geodesic, but not at constant speed."""
+    q0, q1, t = _pairs(64, np.pi, seed=11)
+    ax = unit(np.array([0.2, 0.9, -0.3]))
+    shells = [quat_from_axis_angle(ax, a) for a in (0.0, 1e-7, 1e-3, np.pi - 1e-3, np.pi)]
+    q0 = np.concatenate([q0, shells, shells])
+    q1 = np.concatenate([q1, shells[::-1], [quat_from_axis_angle(-ax, 1.0)] * 5])
+    t = np.concatenate([t, np.linspace(0, 1, 10)])
+    ref = _mrp_lerp_scipy(q0, q1, t)
+    tol = 1e-5 if dtype == jnp.float32 else 1e-12
+    for sign in (1.0, -1.0):
+        got = mrp_lerp(jnp.asarray(q0, dtype), jnp.asarray(sign * q1, dtype), jnp.asarray(t, dtype))
+        assert got.dtype == dtype
+        assert quat_err(got, ref) < tol
+    ends = [mrp_lerp(jnp.asarray(q0, dtype), jnp.asarray(q1, dtype), k) for k in (0.0, 1.0)]
+    assert float(jnp.max(rj.distance(ends[0], jnp.asarray(q0, dtype)))) < 10 * tol
+    assert float(jnp.max(rj.distance(ends[1], jnp.asarray(q1, dtype)))) < 10 * tol
+    a = rj.from_rotvec(jnp.asarray(0.5 * ax, dtype))
+    b = rj.from_rotvec(jnp.asarray(2.9 * ax, dtype))
+    mid = mrp_lerp(a, b, 0.5)
+    np.testing.assert_allclose(np.asarray(rj.as_rotvec(mid)) @ ax, 4 * np.arctan(
+        0.5 * (np.tan(0.5 / 4) + np.tan(2.9 / 4))), rtol=10 * tol)
+    assert float(rj.distance(mid, slerp(a, b, 0.5))) > 0.1  # not constant speed
 
 
 def test_bad_input():
