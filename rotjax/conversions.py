@@ -19,6 +19,7 @@ from rotjax._arrays import (
     broadcast_batch,
     check_last,
     check_matrix,
+    is_concrete,
     promote,
     safe_atan2,
     safe_div,
@@ -48,6 +49,8 @@ __all__ = [
     "from_axis_angle",
     "as_euler",
     "from_euler",
+    "as_davenport",
+    "from_davenport",
     "as_6d",
     "from_6d",
     "as_9d",
@@ -336,6 +339,12 @@ def as_euler(q: ArrayLike, seq: str, degrees: bool = False) -> Array:
         raise _swapped("q", "quaternions of shape (..., 4)", q, "as_euler(q, seq)")
     axes, extrinsic = _parse_seq(seq, "as_euler(q, seq)")
     q = check_last(q, 4, "q")
+    out = _euler(q, axes, extrinsic)
+    return out * _DEG if degrees else out
+
+
+def _euler(q: Array, axes: list[int], extrinsic: bool) -> Array:
+    """:func:`as_euler` on validated input: ``axes`` the indices of ``seq``'s axes."""
     # The angles do not depend on the sign of q (mod 2π); w ≥ 0 keeps the atan2s below
     # away from ±π near the identity, where their differences would lose precision.
     q = q * _hemisphere_sign(q)[..., None]
@@ -381,7 +390,122 @@ def as_euler(q: ArrayLike, seq: str, degrees: bool = False) -> Array:
     # Each angle lies in [−2π, 2π]; one wrap brings it into [−π, π] (±π kept as they are).
     out = [jnp.where(x > jnp.pi, x - 2 * jnp.pi, jnp.where(x < -jnp.pi, x + 2 * jnp.pi, x))
            for x in out]
-    out = stack(*out).astype(q.dtype)
+    return stack(*out).astype(q.dtype)
+
+
+# -------------------------------------------------------------------------- Davenport
+
+_ORTHOGONAL_TOL = 1e-7  # |cos| between the middle axis and its neighbours, as scipy
+
+
+def _davenport_axes(axes: object, order: object, counts: tuple[int, ...], call: str):
+    """Validate Davenport ``axes`` (``(3,)`` for one axis or ``(k, 3)``, concrete, each
+    non-zero, normalized here; the second orthogonal to the first and the third) and
+    ``order``; return ``(axes (k, 3) float64, extrinsic)``."""
+    if isinstance(axes, str):
+        raise TypeError(
+            f"axes: expected an array of axes of shape (k, 3), got the string {axes!r}: "
+            f"the signature is {call} (scipy's order)"
+        )
+    if not is_concrete(axes):
+        raise TypeError("axes: expected concrete axes (NumPy or a concrete array), got a "
+                        "traced array: the axes fix the sequence, as a seq string would")
+    a = np.asarray(axes, dtype=np.float64)
+    if a.ndim == 1:
+        a = a[None]
+    if a.ndim != 2 or a.shape[-1] != 3 or a.shape[0] not in counts:
+        allowed = " or ".join(str(k) for k in counts)
+        raise ValueError(f"axes: expected shape ({allowed}, 3) (one axis a row), got shape "
+                         f"{np.shape(axes)}")
+    norms = np.linalg.norm(a, axis=-1)
+    if not np.all(np.isfinite(a)) or np.any(norms == 0):
+        raise ValueError(f"axes: expected finite, non-zero axes, got {a.tolist()}")
+    a = a / norms[:, None]
+    for i in range(len(a) - 1):
+        c = abs(float(a[i] @ a[i + 1]))
+        if c > _ORTHOGONAL_TOL:
+            raise ValueError(
+                f"axes: expected the second axis orthogonal to the first and the third "
+                f"(|cos| ≤ {_ORTHOGONAL_TOL:g}), got |cos| = {c:.3g} between axes {i} and "
+                f"{i + 1}"
+            )
+    if order not in ("extrinsic", "intrinsic"):
+        raise ValueError(f"order: expected 'extrinsic' or 'intrinsic', got {order!r}")
+    return a, order == "extrinsic"
+
+
+def _axis_rotation(axis: np.ndarray, a: Array) -> Array:
+    half = 0.5 * a
+    c, s = jnp.cos(half), jnp.sin(half)
+    return stack(c, s * float(axis[0]), s * float(axis[1]), s * float(axis[2]))
+
+
+def from_davenport(axes: ArrayLike, order: str, angles: ArrayLike, degrees: bool = False
+                   ) -> Array:
+    """Quaternions ``(..., 4)`` from Davenport angles ``(..., k)`` about ``k`` = 1, 2 or 3
+    arbitrary axes (``axes (k, 3)``, or ``(3,)`` for one; normalized; the second
+    orthogonal to the first and the third), scipy's ``Rotation.from_davenport(axes,
+    order, angles)``: ``order="extrinsic"`` turns about the fixed axes in turn,
+    ``q = q₃ ⊗ q₂ ⊗ q₁``; ``"intrinsic"`` about the moving ones, ``q = q₁ ⊗ q₂ ⊗ q₃``
+    (Davenport, "Rotations about nonorthogonal axes", AIAA J. 11(6), 1973). Euler angles
+    are the case of coordinate axes (:func:`from_euler`). ``degrees=True``: degrees."""
+    if isinstance(angles, str):
+        raise _swapped("angles", "an array of shape (..., k)", angles,
+                       "from_davenport(axes, order, angles)")
+    ax, extrinsic = _davenport_axes(axes, order, (1, 2, 3),
+                                    "from_davenport(axes, order, angles)")
+    angles = check_last(angles, len(ax), "angles", "one angle per axis")
+    if degrees:
+        angles = angles / _DEG
+    qs = [_axis_rotation(n, angles[..., i]) for i, n in enumerate(ax)]
+    out = qs[0]
+    for qk in qs[1:]:
+        out = _mul(qk, out) if extrinsic else _mul(out, qk)
+    return out
+
+
+def as_davenport(q: ArrayLike, axes: ArrayLike, order: str, degrees: bool = False) -> Array:
+    """Davenport angles ``(..., 3)`` of ``q`` about three axes ``(3, 3)`` (the second
+    orthogonal to the first and the third), scipy's ``Rotation.as_davenport(axes,
+    order)`` (its angles and ranges: the first and third in ``[−π, π]``, the second in
+    an interval of length π set by the angle between the first and third axes).
+
+    Reduction to Euler angles (derived here): for the extrinsic order let ``λ`` be the
+    angle about ``n₂`` that takes ``n₁`` to ``n₃``, ``q_λ = R(n₂, λ)``. Then
+    ``R(n₃, θ₃) = q_λ R(n₁, θ₃) q_λ*`` and ``q_λ* R(n₂, θ₂) = R(n₂, θ₂ − λ)``, so
+    ``q_λ* ⊗ q = R(n₁, θ₃) R(n₂, θ₂ − λ) R(n₁, θ₁)``: the proper Euler sequence "xyx" in
+    the frame ``(n₁, n₂, n₁ × n₂)``, whose angles :func:`as_euler` gives (Bernardes and
+    Viollet 2022; its gimbal lock rule too); ``θ₂ = θ₂' + λ``. The sign of ``n₂`` is
+    chosen so that ``λ ≤ 0``, giving scipy's range of the second angle. The intrinsic
+    order is the extrinsic one with the axes and the angles reversed.
+
+    One difference from scipy: for ``n₃ = −n₁`` exactly (``λ = ±π``) the second angle is
+    in ``[−π, 0]``, the range scipy documents; scipy 1.17 returns that range for the
+    intrinsic order and ``[0, π]`` for the extrinsic one (the sign of a zero in its
+    computation of λ). Both sets are valid angles of the same rotation.
+    """
+    if isinstance(q, str):
+        raise _swapped("q", "quaternions of shape (..., 4)", q, "as_davenport(q, axes, order)")
+    ax, extrinsic = _davenport_axes(axes, order, (3,), "as_davenport(q, axes, order)")
+    q = check_last(q, 4, "q")
+    n1, n2, n3 = ax if extrinsic else ax[::-1]
+    lam = float(np.arctan2(np.cross(n1, n3) @ n2, n1 @ n3))
+    if lam == np.pi:  # n₃ = −n₁ exactly: λ = −π (atan2 gives ±π by the sign of a zero)
+        lam = -np.pi
+    flip = lam > 0
+    if flip:  # about −n₂ instead: λ ≤ 0
+        n2, lam = -n2, -lam
+    e3 = np.cross(n1, n2)
+    # q' = q_λ* ⊗ q in the frame (n₁, n₂, n₁ × n₂)
+    ql = np.array([np.cos(lam / 2), *(np.sin(lam / 2) * n2)])
+    qp = _mul(jnp.asarray(ql * [1.0, -1.0, -1.0, -1.0], q.dtype), q)
+    w, x, y, z = split4(qp)
+    frame = [x * float(e[0]) + y * float(e[1]) + z * float(e[2]) for e in (n1, n2, e3)]
+    first, mid, third = (_euler(stack(w, *frame), [0, 1, 0], True)[..., i] for i in range(3))
+    mid = mid + lam
+    if flip:
+        mid = -mid
+    out = stack(first, mid, third) if extrinsic else stack(third, mid, first)
     return out * _DEG if degrees else out
 
 

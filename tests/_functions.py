@@ -13,6 +13,9 @@ import rotjax as rj
 
 _P = jnp.asarray(unit(np.array([0.3, -0.5, 0.7, 0.4])))
 _V = jnp.asarray([0.3, -1.2, 0.8])
+# Davenport axes: the second (y) orthogonal to the others, 2.2 rad between those two
+_DAVENPORT = np.array([[np.sin(0.6), 0.0, np.cos(0.6)], [0.0, 1.0, 0.0],
+                       [np.sin(2.8), 0.0, np.cos(2.8)]])
 
 
 def _const(x, a):
@@ -47,6 +50,7 @@ FUNCTIONS: dict[str, tuple[str, Callable]] = {
     "as_euler_ZXZ": ("quat", lambda q: rj.as_euler(q, "ZXZ")),
     "as_6d": ("quat", rj.as_6d),
     "as_mrp": ("quat", rj.as_mrp),
+    "as_davenport": ("quat", lambda q: rj.as_davenport(q, _DAVENPORT, "extrinsic")),
     "as_xyzw": ("quat", rj.as_xyzw),
     "from_xyzw": ("quat", rj.from_xyzw),
     # rotation-vector inputs
@@ -63,6 +67,7 @@ FUNCTIONS: dict[str, tuple[str, Callable]] = {
     "vee": ("matrix", lambda m: rj.vee(m.reshape(m.shape[:-1] + (3, 3)))),
     "from_euler_xyz": ("euler", lambda e: rj.from_euler("xyz", e)),
     "from_euler_ZXZ": ("euler", lambda e: rj.from_euler("ZXZ", e)),
+    "from_davenport": ("euler", lambda e: rj.from_davenport(_DAVENPORT, "intrinsic", e)),
     "from_6d": ("6d", rj.from_6d),
     "from_axis_angle": ("axis_angle", lambda a: rj.from_axis_angle(a[..., :3], a[..., 3])),
 }

@@ -446,3 +446,114 @@ def test_degrees_flags_match_scipy(dtype):
     assert rv.dtype == dtype
     np.testing.assert_allclose(rv, r.as_rotvec(degrees=True), atol=tol)
     assert rot_dist(rj.from_rotvec(rv, degrees=True), Q[:200]) < 8 * TOL[_name(dtype)]
+
+
+# -------------------------------------------------------------------------- Davenport
+
+
+def _davenport_axes(seed: int) -> np.ndarray:
+    """Three random axes, the second orthogonal to the other two (scipy's condition)."""
+    rng = np.random.default_rng(seed)
+    n1 = unit(rng.normal(size=3))
+    n2 = rng.normal(size=3)
+    n2 = unit(n2 - (n2 @ n1) * n1)
+    n3 = rng.normal(size=3)
+    n3 = unit(n3 - (n3 @ n2) * n2)
+    return np.stack([n1, n2, n3])
+
+
+_E = np.eye(3)
+DAVENPORT_AXES = [_davenport_axes(s) for s in range(4)] + [
+    _E, _E[[0, 2, 1]], _E[[2, 0, 2]], np.stack([_E[0], _E[1], -_E[0]])]
+
+
+@pytest.mark.parametrize("order", ["extrinsic", "intrinsic"])
+def test_davenport_matches_scipy(x64, order):
+    """Random axes (both signs of λ, the angle from the first axis to the third), the
+    coordinate axes (Euler angles), a proper sequence and n₃ = −n₁: angles within 1e-12 of
+    scipy away from gimbal lock, the rotation round-trips everywhere (the shells and gimbal
+    lock included), and from_davenport is scipy's. For n₃ = −n₁ scipy's extrinsic range
+    differs (the docstring): compared as rotations there."""
+    q = jnp.asarray(Q)
+    rs = _scipy(Q)
+    for k, ax in enumerate(DAVENPORT_AXES):
+        want = rs.as_davenport(ax, order, suppress_warnings=True)
+        got = np.asarray(rj.as_davenport(q, ax, order))
+        # gimbal lock: the middle angle at either end of its interval of length π, where
+        # |sin(θ₂ ± λ)| = 0 (scipy locks within 1e-7, rotjax within 16 eps)
+        lam = abs(np.arctan2(np.cross(ax[0], ax[2]) @ ax[1], ax[0] @ ax[2]))
+        ends = np.minimum(np.abs(np.sin(want[:, 1] + lam)), np.abs(np.sin(want[:, 1] - lam)))
+        regular = ends > 1e-6
+        assert regular.sum() > len(Q) // 2
+        err = np.abs(got - want)
+        err = np.minimum(err, 2 * np.pi - err)
+        if not (order == "extrinsic" and k == len(DAVENPORT_AXES) - 1):
+            assert np.max(err[regular]) < 1e-12, (k, order)
+        assert rot_dist(rj.from_davenport(ax, order, jnp.asarray(got)), Q) < 1e-9
+        angles = np.random.default_rng(k).uniform(-np.pi, np.pi, size=(32, 3))
+        want_q = from_xyzw(Rotation.from_davenport(ax, order, angles).as_quat())
+        assert quat_err(rj.from_davenport(ax, order, jnp.asarray(angles)), want_q) < 1e-12
+    # coordinate axes are Euler angles
+    seq = "xyz" if order == "extrinsic" else "XYZ"
+    diff = np.asarray(rj.as_davenport(q, _E, order) - rj.as_euler(q, seq))
+    assert np.max(np.abs(np.remainder(diff + np.pi, 2 * np.pi) - np.pi)) < 1e-12  # ±π alike
+
+
+def test_davenport_one_and_two_axes_degrees_and_dtypes(dtype):
+    ax = DAVENPORT_AXES[0]
+    a = np.random.default_rng(5).uniform(-3, 3, size=(16, 3))
+    for k in (1, 2):
+        want = from_xyzw(Rotation.from_davenport(ax[:k], "intrinsic", a[:, :k]).as_quat())
+        got = rj.from_davenport(ax[:k], "intrinsic", jnp.asarray(a[:, :k], dtype))
+        assert got.dtype == dtype and quat_err(got, want) < 8 * TOL[_name(dtype)]
+    got = rj.from_davenport(ax[0], "extrinsic", jnp.asarray(a[:, :1], dtype))  # (3,) axis
+    want = from_xyzw(Rotation.from_rotvec(a[:, :1] * ax[0]).as_quat())
+    assert quat_err(got, want) < 8 * TOL[_name(dtype)]
+    q = jnp.asarray(Q[:64], dtype)
+    deg = rj.as_davenport(q, ax, "extrinsic", degrees=True)
+    assert deg.dtype == dtype
+    np.testing.assert_allclose(deg, rj.as_davenport(q, ax, "extrinsic") * (180 / np.pi),
+                               rtol=1e-6)
+    back = rj.from_davenport(ax, "extrinsic", deg, degrees=True)
+    assert rot_dist(back, Q[:64]) < 16 * TOL[_name(dtype)]
+    # scaled axes are normalized
+    assert rot_dist(rj.from_davenport(3 * ax, "extrinsic", deg, degrees=True), Q[:64]) < (
+        16 * TOL[_name(dtype)])
+
+
+def test_davenport_bad_input():
+    ax = DAVENPORT_AXES[0]
+    q = jnp.asarray(Q[:4])
+    with pytest.raises(ValueError, match="^axes: expected the second axis orthogonal"):
+        rj.as_davenport(q, np.ones((3, 3)), "extrinsic")
+    with pytest.raises(ValueError, match=r"^axes: expected shape \(3, 3\)"):
+        rj.as_davenport(q, ax[:2], "extrinsic")
+    with pytest.raises(ValueError, match=r"^axes: expected shape \(1 or 2 or 3, 3\)"):
+        rj.from_davenport(np.ones((4, 3)), "extrinsic", np.zeros((2, 4)))
+    with pytest.raises(ValueError, match="^axes: expected finite, non-zero axes"):
+        rj.from_davenport(np.zeros(3), "extrinsic", np.zeros((2, 1)))
+    with pytest.raises(ValueError, match="^order: expected 'extrinsic' or 'intrinsic'"):
+        rj.as_davenport(q, ax, "e")
+    with pytest.raises(ValueError, match="^angles: expected shape"):
+        rj.from_davenport(ax, "extrinsic", np.zeros((2, 2)))
+    with pytest.raises(TypeError, match="the arguments may be swapped"):
+        rj.from_davenport(ax, "extrinsic", "xyz")
+    with pytest.raises(TypeError, match="^axes: expected concrete axes"):
+        jax.jit(lambda a: rj.as_davenport(q, a, "extrinsic"))(jnp.asarray(ax))
+
+
+@given(rotations, st.integers(0, len(DAVENPORT_AXES) - 1),
+       st.sampled_from(["extrinsic", "intrinsic"]))
+def test_property_davenport_round_trip(q, k, order):
+    """Over the shells near 0 and π (the ``rotations`` strategy): the angles reproduce
+    the rotation, the first and third lie in [−π, π] and the second in an interval of
+    length π."""
+    ax = DAVENPORT_AXES[k]
+    with jax.enable_x64(True):
+        a = rj.as_davenport(jnp.asarray(q), ax, order)
+        assert rot_dist(rj.from_davenport(ax, order, a), q) < 1e-9
+        a = np.asarray(a)
+        assert abs(a[0]) <= np.pi + 1e-12 and abs(a[2]) <= np.pi + 1e-12
+        lam = abs(np.arctan2(np.cross(ax[0], ax[2]) @ ax[1], ax[0] @ ax[2]))
+        assert -lam - 1e-12 <= a[1] <= np.pi - lam + 1e-12 or (
+            lam - np.pi - 1e-12 <= a[1] <= lam + 1e-12)
