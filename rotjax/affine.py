@@ -63,6 +63,7 @@ from rotjax._arrays import (
     is_concrete,
     promote,
 )
+from rotjax._dtypes import accept_sixteen_bit
 from rotjax._matrix import (
     _det_adjugate,
     _eye_like,
@@ -902,3 +903,7 @@ def _decomposed_combine(ms, w):
     sb = _spd_exp(jnp.sum(w[..., None, None] * _logm(s)[0], axis=-3))
     tb = jnp.sum(w[..., None] * t, axis=-2)
     return _from_polar(qb, sb, tb if ms.shape[-1] == 4 else None)
+
+
+# bfloat16 and float16 compute in float32 (rotjax._dtypes)
+accept_sixteen_bit(globals(), __all__)

@@ -39,6 +39,7 @@ import jax.numpy as jnp
 import optimistix as optx
 
 from rotjax._arrays import Array, ArrayLike, broadcast_batch, check_last, eps
+from rotjax._dtypes import accept_sixteen_bit
 from rotjax._lie import _exp, _log
 from rotjax._neighbors import _align
 from rotjax._quat import _conj, _hemisphere_sign, _mul, _normalize
@@ -392,3 +393,7 @@ def _karcher_flat(
         return _karcher_one(q, wi, m0i, rtol, atol, max_steps)
 
     return jax.vmap(one)(qs, w, m0)
+
+
+# bfloat16 and float16 compute in float32 (rotjax._dtypes)
+accept_sixteen_bit(globals(), __all__)

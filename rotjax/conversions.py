@@ -30,6 +30,7 @@ from rotjax._arrays import (
     stack,
     stack_matrix,
 )
+from rotjax._dtypes import accept_sixteen_bit
 from rotjax._lie import _exp, _log
 from rotjax._matrix import _det_adjugate, _mm, _safe_inverse
 from rotjax._quat import _hemisphere_sign, _mul, _normalize, _tame
@@ -785,3 +786,7 @@ def from_xyzw(q: ArrayLike) -> Array:
     q = check_last(q, 4, "q")
     x, y, z, w = split4(q)
     return stack(w, x, y, z)
+
+
+# bfloat16 and float16 compute in float32 (rotjax._dtypes)
+accept_sixteen_bit(globals(), __all__)

@@ -82,6 +82,7 @@ from rotjax._arrays import (
     split3,
     stack,
 )
+from rotjax._dtypes import accept_sixteen_bit
 from rotjax._lie import _coefficients, _exp, _log
 from rotjax._quat import _conj, _dot, _mul, _normalize, _rotate
 from rotjax._sequence import Layout, check_sequence
@@ -473,3 +474,7 @@ def _sclerp_impl(dq0: Array, dq1: Array, t: Array) -> Array:
     r_t = _exp(omega_t)
     d_t = 0.5 * _mul(_pure(trans_t), r_t)
     return _join(_mul(a_r, r_t), _mul(a_r, d_t) + _mul(a_d, r_t))
+
+
+# bfloat16 and float16 compute in float32 (rotjax._dtypes)
+accept_sixteen_bit(globals(), __all__)

@@ -61,6 +61,7 @@ from rotjax._arrays import (
     split4,
     stack,
 )
+from rotjax._dtypes import accept_sixteen_bit
 from rotjax._lie import _exp, _log
 from rotjax._quat import _dot, _normalize
 from rotjax.conversions import as_mrp, from_mrp
@@ -396,3 +397,7 @@ def mrp_lerp(q0: ArrayLike, q1: ArrayLike, t: ArrayLike) -> Array:
     k = jnp.where(shadow, -1.0 / jnp.where(shadow, aa, 1.0), 1.0)
     u = 1.0 - t
     return from_mrp(stack(u * px + t * k * ax, u * py + t * k * ay, u * pz + t * k * az))
+
+
+# bfloat16 and float16 compute in float32 (rotjax._dtypes)
+accept_sixteen_bit(globals(), __all__)

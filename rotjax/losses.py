@@ -28,6 +28,7 @@ cone; what Gauss–Newton and averaging methods assume) and saturates at ``8`` f
 from __future__ import annotations
 
 from rotjax._arrays import Array, ArrayLike, check_pair
+from rotjax._dtypes import accept_sixteen_bit
 from rotjax._quat import _dot, _normalize
 from rotjax.quaternion import distance
 
@@ -50,3 +51,7 @@ def chordal_loss(p: ArrayLike, q: ArrayLike) -> Array:
     p, q = check_pair(p, q, "p", "q", 4, 4)
     c = _dot(_normalize(p), _normalize(q))
     return 8.0 * (1.0 - c * c)
+
+
+# bfloat16 and float16 compute in float32 (rotjax._dtypes)
+accept_sixteen_bit(globals(), __all__)

@@ -19,6 +19,7 @@ from rotjax._arrays import (
     broadcast_pair,
     check_last,
 )
+from rotjax._dtypes import accept_sixteen_bit
 from rotjax._neighbors import _align, _expmap_neighbors, _expmap_unwrap, _unflip
 
 __all__ = ["align", "unflip", "expmap_neighbors", "expmap_unwrap"]
@@ -143,3 +144,7 @@ def expmap_unwrap(rs: ArrayLike, axis: int = -2) -> Array:
     ax = _sequence_axis(axis, rs, "rs", 3)
     moved = jnp.moveaxis(rs, ax, 0)
     return jnp.moveaxis(_expmap_unwrap(moved), 0, ax)
+
+
+# bfloat16 and float16 compute in float32 (rotjax._dtypes)
+accept_sixteen_bit(globals(), __all__)

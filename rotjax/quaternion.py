@@ -23,6 +23,7 @@ from rotjax._arrays import (
     check_pair,
     is_concrete,
 )
+from rotjax._dtypes import accept_sixteen_bit
 from rotjax._lie import _exp, _log
 from rotjax._quat import (
     _angle,
@@ -193,3 +194,7 @@ def approx_equal(p: ArrayLike, q: ArrayLike, atol: float | None = None) -> Array
     if is_concrete(atol) and not bool(jnp.all(atol >= 0)):
         raise ValueError(f"atol: expected a tolerance >= 0 radians, got {atol}")
     return _distance(p, q) <= atol
+
+
+# bfloat16 and float16 compute in float32 (rotjax._dtypes)
+accept_sixteen_bit(globals(), __all__)

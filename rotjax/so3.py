@@ -31,6 +31,7 @@ from rotjax._arrays import (
     stack,
     stack_matrix,
 )
+from rotjax._dtypes import accept_sixteen_bit
 from rotjax._lie import _jacobian
 
 __all__ = [
@@ -80,3 +81,7 @@ def left_jacobian_inverse(r: ArrayLike) -> Array:
 def right_jacobian_inverse(r: ArrayLike) -> Array:
     """``J_r(r)⁻¹ = J_l(−r)⁻¹`` ``(..., 3, 3)``; exact for θ < 2π."""
     return _jacobian(check_last(r, 3, "r"), inverse=True, sign=-1.0)
+
+
+# bfloat16 and float16 compute in float32 (rotjax._dtypes)
+accept_sixteen_bit(globals(), __all__)

@@ -28,6 +28,7 @@ from rotjax._arrays import (
     is_concrete,
     safe_sqrt,
 )
+from rotjax._dtypes import accept_sixteen_bit
 from rotjax._quat import _normalize, _rotate
 from rotjax.conversions import _smallest_eigenvector
 
@@ -111,3 +112,7 @@ def align_vectors(
     r = a - _rotate(q[..., None, :], b)
     rssd = safe_sqrt(jnp.sum(w * jnp.sum(r * r, -1), -1))
     return q, rssd
+
+
+# bfloat16 and float16 compute in float32 (rotjax._dtypes)
+accept_sixteen_bit(globals(), __all__)
