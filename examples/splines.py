@@ -77,11 +77,15 @@ def main() -> None:
             speed, acc, energy = speed_and_acceleration(s)
             ratio = float(energy_ratio(s, ref, t0, t1, n=QUADRATURE))
             style = dict(ls=styles[i % len(styles)], lw=1.2, zorder=2)
-            top.plot(ts, speed, label=f"{cls.__name__} (∫|ω̇|² = {energy:.3g}, "
-                     f"{ratio:.2f}× reference)", **style)
+            if cls.continuity == 0:  # ω jumps at the knots: impulses, infinite energy
+                text, line = "∫|ω̇|² = ∞: ω jumps at the knots", "∫|ω̇|² dt ∞ (ω jumps at the knots)"
+            else:
+                text = f"∫|ω̇|² = {energy:.3g}, {ratio:.2f}× reference"
+                line = f"∫|ω̇|² dt {energy:.4g}  ({ratio:.3f}× the reference)"
+            top.plot(ts, speed, label=f"{cls.__name__} ({text})", **style)
             bottom.plot(ts, acc, label=cls.__name__, **style)
             print(f"{cls.__name__:27s} max |ω| {speed.max():.3f}  max |ω̇| {acc.max():.3f}  "
-                  f"∫|ω̇|² dt {energy:.4g}  ({ratio:.3f}× the reference)")
+                  + line)
     for ax in (top, bottom):
         for t in times:
             ax.axvline(t, color="0.8", lw=0.6, zorder=0)

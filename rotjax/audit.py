@@ -284,10 +284,15 @@ def _spline_tracks() -> tuple[np.ndarray, np.ndarray]:
 def energy_ratio(spline, reference, t0: float, t1: float, n: int = 1024) -> np.ndarray:
     """``∫|ω̇|² dt`` of ``spline`` over that of ``reference`` on ``[t0, t1]``, per track
     (:func:`rotjax.measure.torque_energy`, the same Simpson rule for both): 1 means
-    torque-minimal. The one computation of the ratio, for the audit and the benchmark."""
-    e = measure.torque_energy(spline, t0, t1, n=n)
-    e_ref = measure.torque_energy(reference, t0, t1, n=n)
-    return np.asarray(e) / np.asarray(e_ref)
+    torque-minimal; ∞ for a spline whose angular velocity jumps at the knots
+    (``continuity = 0``). The one computation of the ratio, for the audit and the
+    benchmark."""
+    e_ref = np.asarray(measure.torque_energy(reference, t0, t1, n=n))
+    if getattr(type(spline), "continuity", 2) == 0:
+        # ω jumps at the knots: ω̇ has impulses there, which the quadrature of the
+        # segments' (zero) ω̇ cannot see; the energy is infinite
+        return np.full(e_ref.shape, np.inf)
+    return np.asarray(measure.torque_energy(spline, t0, t1, n=n)) / e_ref
 
 
 def _spline_energy(s, t0, t1, ts):
@@ -318,7 +323,11 @@ def _spline_rows(progress: Callable[[str], None] | None) -> list[Callable]:
         if progress:
             progress(f"splines: {cls.__name__}")
         # built as users build it (eagerly: C2Spline's fallback compiles only if needed)
-        return measure_one(cls(times, keys), t0, t1, ts)
+        s = cls(times, keys)
+        energy, cv = measure_one(s, t0, t1, ts)
+        if cls.continuity == 0:  # impulses at the knots (energy_ratio)
+            energy = jnp.full_like(energy, jnp.inf)
+        return energy, cv
 
     return [reference] + [lambda c=cls: one(c) for cls in sp.SPLINES]
 
@@ -521,7 +530,8 @@ def format_markdown(result: AuditResult) -> str:
             "| --- | " + " | ".join("---" for _ in labels) + " | --- |",
         ]
         for r in result.splines:
-            cells = " | ".join(f"{x:.3f}" for x in r["energy_ratio_per_track"])
+            cells = " | ".join("∞ (ω jumps at the knots)" if np.isinf(x) else f"{x:.3f}"
+                               for x in r["energy_ratio_per_track"])
             lines.append(f"| {r['spline']} | {cells} | {r['speed_cv_max']:.2f} |")
     return "\n".join(lines)
 

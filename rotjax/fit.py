@@ -429,6 +429,8 @@ def fit_spline(
       ``(T,)``, non-negative, default ones.
     * ``smoothing``: ``λ`` of the ``λ ∫|ω̇|² dt`` term (rad² / unit of ``t``³ in the
       normalized objective), which keeps a fit with few samples per knot well posed.
+      For :class:`rotjax.spline.Slerp` the term is 0 (``ω̇`` vanishes inside its
+      segments; its impulses at the knots are not in the quadrature).
     * ``gyro = (gyro_times (G,), rates (..., G, 3))``: body-frame angular velocity samples
       (radians per unit of ``t``), residuals over ``gyro_sigma``.
     * ``max_steps``: Levenberg–Marquardt steps at most (a static count).

@@ -15,6 +15,7 @@ import pytest
 from _cases import from_xyzw, quat_err, rot_dist, to_xyzw, unit
 from scipy.interpolate import BSpline, CubicHermiteSpline, CubicSpline
 from scipy.spatial.transform import Rotation, RotationSpline
+from scipy.spatial.transform import Slerp as ScipySlerp
 
 import rotjax as rj
 from rotjax import _data, measure
@@ -25,6 +26,7 @@ from rotjax.spline import (
     CumulativeBSpline,
     ExpMapSpline,
     QuaternionCubic,
+    Slerp,
     Squad,
 )
 from rotjax.spline._cubic import hermite
@@ -88,8 +90,9 @@ def scale(spline, order: int) -> float:
 @pytest.mark.parametrize("cls", CLASSES, ids=lambda c: c.__name__)
 def test_interpolation_and_continuity(cls, dtype):
     """Interpolating splines pass through the keys (the cumulative B-spline through the
-    first and last only); values and ω are continuous at every interior breakpoint for
-    all; ω̇ for the C² ones, and for the C¹ ones it does jump (so the check can fail)."""
+    first and last only); values are continuous at every interior breakpoint for all, ω
+    for all but piecewise slerp (whose ω does jump, and whose ω̇ is 0 inside segments);
+    ω̇ for the C² ones, and for the C¹ ones it does jump (so the check can fail)."""
     times, keys = track(1)
     s = build(cls, times, keys, dtype)
     tol = {"float32": 2e-6, "float64": 1e-12}[_name(dtype)]
@@ -104,6 +107,11 @@ def test_interpolation_and_continuity(cls, dtype):
         assert rot_dist(q, keys) < 10 * tol
     assert np.allclose(np.linalg.norm(np.asarray(q, float), axis=-1), 1.0, atol=10 * tol)
     assert jumps(s, 0) < rel
+    if cls.continuity == 0:  # piecewise slerp: ω jumps, ω̇ is 0 inside the segments
+        assert jumps(s, 1) > 1e-2 * scale(s, 1)
+        inside = 0.5 * (knots_of(s)[1:] + knots_of(s)[:-1])
+        assert float(jnp.max(jnp.abs(s.angular_acceleration(inside)))) < rel * scale(s, 1)
+        return
     assert jumps(s, 1) < rel * scale(s, 1)
     a_jump = jumps(s, 2)
     if cls in C2_CLASSES:
@@ -196,6 +204,27 @@ def _np_slerp(p, q, u):
     rp = Rotation.from_quat(to_xyzw(p))
     rel = (rp.inv() * Rotation.from_quat(to_xyzw(q))).as_rotvec()
     return from_xyzw((rp * Rotation.from_rotvec(np.asarray(u)[:, None] * rel)).as_quat())
+
+
+def test_slerp_matches_scipy_slerp(x64):
+    """Piecewise slerp is scipy's ``Slerp`` at every time inside the knots (with keys
+    given in either sign), the geodesic at constant speed on each segment, and
+    extrapolates along the end arcs (where scipy raises)."""
+    times, keys = track(1)
+    rot = Rotation.from_quat(to_xyzw(keys))
+    flipped = keys * np.where(np.arange(len(keys)) % 2, -1.0, 1.0)[:, None]
+    s = Slerp(jnp.asarray(times), jnp.asarray(flipped))
+    ts = np.linspace(times[0], times[-1], 97)
+    want = from_xyzw(ScipySlerp(times, rot)(ts).as_quat())
+    assert rot_dist(s(jnp.asarray(ts)), want) < 1e-12
+    w = s.angular_velocity(jnp.asarray(ts))
+    seg = np.asarray(s.segment_index(jnp.asarray(ts)))
+    for i in range(len(times) - 1):
+        speed = np.linalg.norm(np.asarray(w)[seg == i], axis=-1)
+        assert np.ptp(speed) < 1e-10 * speed.max()
+    before = s(jnp.asarray(times[0] - 0.1))
+    arc = rj.distance(jnp.asarray(keys[0]), before)
+    np.testing.assert_allclose(float(arc), 0.1 * float(np.linalg.norm(w[0])), rtol=1e-10)
 
 
 def test_squad_uniform_matches_shoemake(x64):

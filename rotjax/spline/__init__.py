@@ -14,6 +14,8 @@ class                  curve                                                  co
 ``CumulativeBSpline``  Kim–Kim–Shin cumulative B-spline (approximating)        C²
 ``C2Spline``           ``q_i exp(r_i)``, rates by Newton; natural/clamped/     C²
                        periodic ends
+``Slerp``              piecewise slerp between consecutive keys (scipy's       C⁰
+                       ``Slerp``)
 =====================  ====================================================  ==========
 
 :data:`SPLINES` is the one tuple of these classes, in this order, that the audit, the
@@ -29,6 +31,7 @@ from rotjax.spline.catmull_rom import CatmullRom
 from rotjax.spline.cumulative import CumulativeBSpline
 from rotjax.spline.expmap import ExpMapSpline
 from rotjax.spline.quaternion_cubic import QuaternionBSpline, QuaternionCubic
+from rotjax.spline.slerp import Slerp
 from rotjax.spline.squad import Squad
 from rotjax.spline.torque_minimal import TorqueMinimalSpline, torque_minimal_spline
 
@@ -39,6 +42,7 @@ SPLINES: tuple[type[AbstractSpline], ...] = (
     ExpMapSpline,
     CumulativeBSpline,
     C2Spline,
+    Slerp,
 )
 
 __all__ = [
@@ -51,6 +55,7 @@ __all__ = [
     "ExpMapSpline",
     "CumulativeBSpline",
     "C2Spline",
+    "Slerp",
     "torque_minimal_spline",
     "TorqueMinimalSpline",
 ]

@@ -172,8 +172,9 @@ class AbstractSpline(eqx.Module):
     #: Whether the curve passes through the keys at the knots (class-level facts that the
     #: audit, the tests and the benchmarks read instead of keeping lists of classes).
     interpolating: ClassVar[bool] = True
-    #: The order of continuity of the curve: 1 (the angular velocity is continuous) or 2
-    #: (the angular acceleration too).
+    #: The order of continuity of the curve: 0 (the curve only: the angular velocity
+    #: jumps at the knots), 1 (the angular velocity is continuous) or 2 (the angular
+    #: acceleration too).
     continuity: ClassVar[int] = 2
     #: How many consecutive keys one segment of the curve depends on (4 for the local
     #: constructions), or None where every key moves every segment through a global solve
