@@ -41,6 +41,7 @@ FUNCTIONS: dict[str, tuple[str, Callable]] = {
     "distance_identity": ("quat", lambda q: rj.distance(rj.identity((), q.dtype), q)),
     "distance": ("quat", lambda q: rj.distance(q, _const(q, _P))),
     "power": ("quat", lambda q: rj.power(q, 0.3)),
+    "mrp_lerp": ("quat", lambda q: rj.mrp_lerp(q, _const(q, _P), 0.3)),
     "chordal_loss": ("quat", lambda q: rj.chordal_loss(q, _const(q, _P))),
     "geodesic_loss": ("quat", lambda q: rj.geodesic_loss(q, _const(q, _P))),
     "as_matrix": ("quat", rj.as_matrix),

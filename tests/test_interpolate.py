@@ -354,6 +354,10 @@ def test_bad_input():
         log_lerp(q, q, 0.5, neighborhood="nearest")
     with pytest.raises(ValueError, match="^r0: expected shape"):
         expmap_lerp(jnp.ones(4), jnp.ones(3), 0.5)
+    with pytest.raises(ValueError, match="^q1: expected shape"):
+        mrp_lerp(q, jnp.ones((3, 3)), 0.5)
+    with pytest.raises(ValueError, match="^q0 and q1 and t: batch shapes"):
+        mrp_lerp(q, jnp.ones((2, 4)), 0.5)
 
 
 def test_t_broadcasting():
