@@ -11,6 +11,7 @@ from rotjax import (
     fit,
     measure,
     reference,
+    skeleton,
     spline,
     torque_minimal,
 )
@@ -161,6 +162,7 @@ __all__ = [
     "fit",
     "counterexamples",
     "reference",
+    "skeleton",
     "spline",
     "torque_minimal",
 ]

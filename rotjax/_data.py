@@ -8,7 +8,8 @@ its suite without compiling anything.
 
 The clips: ``mocap_dir()`` is ``$ROTJAX_MOCAP_DIR`` when set, else
 ``<repository>/../shared/data/mocap``; :func:`mocap_tracks` reads the BVH files there
-(Euler channels in degrees, intrinsic in each joint's channel order, the BVH convention)
+(:func:`rotjax.skeleton.read_bvh`: Euler channels in degrees, intrinsic in each joint's
+channel order, the BVH convention)
 and returns ``None`` when they are absent, so that a test can skip.
 """
 
@@ -114,55 +115,14 @@ def mocap_dir() -> Path:
     return Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap"
 
 
-def _elementary(axis: str, deg: np.ndarray) -> np.ndarray:
-    half = np.deg2rad(deg) / 2
-    q = np.zeros(deg.shape + (4,))
-    q[..., 0] = np.cos(half)
-    q[..., 1 + "XYZ".index(axis)] = np.sin(half)
-    return q
-
-
 def read_bvh_rotations(path: str | Path) -> tuple[list[str], float, np.ndarray]:
-    """``(names, frame_time, rotations (F, B, 4))`` of a BVH file: the local rotation of
-    every joint with rotation channels, in file order, each the product of its elementary
-    rotations in channel order (intrinsic). A small reader for the data here; raises
-    ValueError naming the line it cannot parse."""
-    lines = Path(path).read_text().splitlines()
-    names: list[str] = []
-    channels: list[list[str]] = []
-    current = None
-    i = 0
-    for i, line in enumerate(lines):
-        tok = line.split()
-        if not tok:
-            continue
-        if tok[0] in ("ROOT", "JOINT"):
-            current = tok[1]
-        elif tok[0] == "CHANNELS":
-            if current is None:
-                raise ValueError(f"{path}:{i + 1}: CHANNELS outside a joint: {line.strip()!r}")
-            names.append(current)
-            channels.append(tok[2:])
-        elif tok[0] == "MOTION":
-            break
-    else:
-        raise ValueError(f"{path}: no MOTION section")
-    try:
-        frames = int(lines[i + 1].split(":")[1])
-        frame_time = float(lines[i + 2].split(":")[1])
-        data = np.array([[float(x) for x in ln.split()] for ln in lines[i + 3 : i + 3 + frames]])
-    except (IndexError, ValueError) as e:
-        raise ValueError(f"{path}:{i + 2}: malformed MOTION header or frame ({e})") from None
-    rots = []
-    col = 0
-    for chans in channels:
-        q = np.broadcast_to(np.array([1.0, 0.0, 0.0, 0.0]), (frames, 4))
-        for c in chans:
-            if c.endswith("rotation"):
-                q = qmul(q, _elementary(c[0].upper(), data[:, col]))
-            col += 1
-        rots.append(q)
-    return names, frame_time, np.stack(rots, axis=1)
+    """``(names, frame_time, rotations (F, B, 4))`` of a BVH file: the fields of
+    :func:`rotjax.skeleton.read_bvh` (the one parser) that the tracks, the fit benchmark and
+    the examples use."""
+    from rotjax.skeleton import read_bvh  # on use: rotjax.skeleton imports the kernels
+
+    motion = read_bvh(path)
+    return motion.names, motion.frame_time, motion.rotations
 
 
 def mocap_tracks(

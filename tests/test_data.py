@@ -47,7 +47,7 @@ def test_malformed_bvh_names_the_line(tmp_path):
     bad = tmp_path / "bad.bvh"
     bad.write_text("HIERARCHY\nROOT Hips\n{\nCHANNELS 3 Zrotation Xrotation Yrotation\n}\n"
                    "MOTION\nFrames: two\nFrame Time: 0.1\n0 0 0\n")
-    with pytest.raises(ValueError, match=r"bad\.bvh:7: malformed MOTION"):
+    with pytest.raises(ValueError, match=r"bad\.bvh:7: expected 'Frames: n'"):
         _data.read_bvh_rotations(bad)
     (tmp_path / "none.bvh").write_text("HIERARCHY\nROOT Hips\n")
     with pytest.raises(ValueError, match="no MOTION section"):
