@@ -20,6 +20,7 @@ derivative at all ``T`` times at once; the values equal :mod:`rotjax.measure`'s.
 from __future__ import annotations
 
 import abc
+import dataclasses
 import functools
 from collections.abc import Callable
 from typing import ClassVar
@@ -181,6 +182,10 @@ class AbstractSpline(eqx.Module):
     #: (``C2Spline``, the natural cubics): :func:`rotjax.fit.fit_spline` reads it for the
     #: bandwidth of its normal equations.
     key_support: ClassVar[int | None] = None
+    #: The fields shared by every track (not batched): :meth:`at` maps over the others.
+    shared_fields: ClassVar[tuple[str, ...]] = ("times",)
+    #: The per-track field ``(..., K, c)`` whose leading axes are the batch.
+    batch_field: ClassVar[str] = "keys"
 
     @classmethod
     def first_key(cls, segment: Array, num_keys: int) -> Array:
@@ -242,6 +247,48 @@ class AbstractSpline(eqx.Module):
             raise ValueError(f"order: expected 0, 1 or 2, got {order!r}")
         return self._evaluate(t, order, "body", side)
 
+    @property
+    def batch_shape(self) -> tuple[int, ...]:
+        """The tracks' leading axes (the keys' ``...``)."""
+        return tuple(getattr(self, type(self).batch_field).shape[:-2])
+
+    def at(self, t: ArrayLike) -> Array:
+        """The curve at one time per track: ``t`` broadcasts against :attr:`batch_shape`
+        (each character at its own phase), giving ``(..., 4)``. Where :meth:`__call__`
+        evaluates every track at every time of a ``(T,)`` ``t``, this maps over the
+        tracks (``jax.vmap``), each at its own time; one compilation per spline type,
+        shapes and dtype."""
+        return self._at(t, 0, "body")
+
+    def angular_velocity_at(self, t: ArrayLike, frame: str = "body") -> Array:
+        """``ω`` at one time per track (:meth:`at`), ``(..., 3)``."""
+        return self._at(t, 1, frame)
+
+    def angular_acceleration_at(self, t: ArrayLike, frame: str = "body") -> Array:
+        """``ω̇`` at one time per track (:meth:`at`), ``(..., 3)``."""
+        return self._at(t, 2, frame)
+
+    def _at(self, t: ArrayLike, order: int, frame: str) -> Array:
+        _check_frame(frame)
+        batch = self.batch_shape
+        t = as_float_array(t, "t")
+        try:
+            ok = np.broadcast_shapes(t.shape, batch) == batch
+        except ValueError:
+            ok = False
+        if not ok:
+            raise ValueError(
+                f"t: expected a shape that broadcasts to the tracks' batch shape {batch} "
+                f"(one time per track), got shape {t.shape}; for every track at every time "
+                f"of a (T,) t, call the spline itself"
+            )
+        n = int(np.prod(batch, dtype=int))
+        ts = jnp.broadcast_to(t, batch).astype(self.times.dtype).reshape(n)
+        leaves = _batched_leaves(self)
+        flat = [x.reshape((n,) + x.shape[len(batch):]) for x in leaves]
+        out = _at_kernel(self, flat, ts, order, frame)
+        return out.reshape(batch + out.shape[1:])
+
     def _evaluate(self, t: ArrayLike, order: int, frame: str, side: str) -> Array:
         _check_frame(frame)
         t = as_float_array(t, "t")
@@ -257,6 +304,51 @@ class AbstractSpline(eqx.Module):
             if frame == "space":
                 out = _rotate(q, out)
         return out[..., 0, :] if t.ndim == 0 else out
+
+
+def _batched_paths(spline: AbstractSpline) -> list[Callable]:
+    """Getters of every per-track array of a spline (the fields not in
+    ``shared_fields``), nested splines (a torque-minimal spline's curve) included."""
+    paths: list[Callable] = []
+
+    def field(getter: Callable, name: str) -> Callable:
+        return lambda s: getattr(getter(s), name)
+
+    def walk(m: AbstractSpline, getter: Callable) -> None:
+        for f in dataclasses.fields(m):
+            if f.name in type(m).shared_fields:
+                continue
+            v = getattr(m, f.name)
+            if isinstance(v, AbstractSpline):
+                walk(v, field(getter, f.name))
+            elif isinstance(v, jax.Array):
+                paths.append(field(getter, f.name))
+
+    walk(spline, lambda s: s)
+    return paths
+
+
+def _batched_leaves(spline: AbstractSpline) -> list[Array]:
+    return [g(spline) for g in _batched_paths(spline)]
+
+
+def _with_leaves(spline: AbstractSpline, leaves: list[Array]) -> AbstractSpline:
+    """``spline`` with its per-track arrays replaced by ``leaves`` (in
+    :func:`_batched_paths` order)."""
+    paths = _batched_paths(spline)
+    return eqx.tree_at(lambda s: [g(s) for g in paths], spline, leaves)
+
+
+@eqx.filter_jit
+def _at_kernel(spline: AbstractSpline, flat: list[Array], ts: Array, order: int,
+               frame: str) -> Array:
+    """One track at one time, mapped over the flattened tracks (``jax.vmap``)."""
+
+    def one(leaves, t):
+        s = _with_leaves(spline, leaves)
+        return s._evaluate(t, order, frame, "right")
+
+    return jax.vmap(one)(flat, ts)
 
 
 def _index(spline: AbstractSpline, ts: Array, left: Array) -> Array:

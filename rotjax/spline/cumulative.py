@@ -82,6 +82,8 @@ class CumulativeBSpline(AbstractSpline):
     increments: Array
     basis: Array
 
+    shared_fields = ("times", "basis")
+
     def __init__(self, times: ArrayLike, keys: ArrayLike):
         times, keys = check_knots(times, keys, min_keys=4)
         self.times = times

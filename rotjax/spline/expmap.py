@@ -33,6 +33,8 @@ class ExpMapSpline(AbstractSpline):
     rotvecs: Array
     coeffs: Array
 
+    batch_field = "rotvecs"
+
     def __init__(self, times: ArrayLike, keys: ArrayLike):
         times, keys = check_knots(times, keys)
         self.times = times

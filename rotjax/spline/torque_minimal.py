@@ -113,6 +113,8 @@ class TorqueMinimalSpline(AbstractSpline):
     converged: Array
     num_steps: Array
 
+    shared_fields = ("times", "sample_times")
+
     @property
     def breaks(self) -> Array:
         return self.curve.breaks
