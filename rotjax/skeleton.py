@@ -9,9 +9,10 @@ the root's positions. :func:`forward_kinematics` composes local rotations down t
     world_p[j] = world_p[parent(j)] + rotate(world_q[parent(j)], offsets[j])
 
 with a root at ``root_positions + offsets[root]``, level by level of the tree: one
-gather and one batched product per level (a skeleton of depth ``D`` is ``D`` steps in the
-compiled program whatever its number of joints), batched over any leading axes
-(characters, frames), jit-compiled once per tree and shapes, and differentiable.
+batched product per level (a skeleton of depth ``D`` is ``D`` steps in the compiled
+program whatever its number of joints), batched over any leading axes (characters,
+frames), jit-compiled once per tree and shapes, differentiable, and sharding-preserving
+(arrays sharded over their batch axes stay so).
 """
 
 from __future__ import annotations
@@ -235,19 +236,26 @@ def _levels(parents: object):
 
 @functools.partial(jax.jit, static_argnums=(0, 1))
 def _fk(levels, roots, offsets, rotations, root_positions):
+    """Level by level; joints are picked by static indices (slices and stacks, no gather
+    or scatter), so that arrays sharded over the batch axes (``jax.sharding``, explicit
+    axes) keep their sharding."""
+    b = rotations.shape[-2]
     batch = rotations.shape[:-2]
     offsets = jnp.broadcast_to(offsets, batch + offsets.shape[-2:])
-    wq = jnp.zeros_like(rotations)
-    wp = jnp.zeros(batch + offsets.shape[-2:], rotations.dtype)
-    r = jnp.asarray(roots)
-    wq = wq.at[..., r, :].set(rotations[..., r, :])
-    wp = wp.at[..., r, :].set(root_positions[..., None, :] + offsets[..., r, :])
-    for joints, parents in levels:  # one step per level of the tree (static)
-        j, pa = jnp.asarray(joints), jnp.asarray(parents)
-        pq, pp = wq[..., pa, :], wp[..., pa, :]
-        wq = wq.at[..., j, :].set(_mul(pq, rotations[..., j, :]))
-        wp = wp.at[..., j, :].set(pp + _rotate(pq, offsets[..., j, :]))
-    return wq, wp
+    wq: list[Array | None] = [None] * b
+    wp: list[Array | None] = [None] * b
+    for r in roots:
+        wq[r] = rotations[..., r, :]
+        wp[r] = root_positions + offsets[..., r, :]
+    for joints, parents in levels:  # one batched step per level of the tree (static)
+        pq = jnp.stack([wq[p] for p in parents], axis=-2)
+        pp = jnp.stack([wp[p] for p in parents], axis=-2)
+        lq = jnp.stack([rotations[..., j, :] for j in joints], axis=-2)
+        lo = jnp.stack([offsets[..., j, :] for j in joints], axis=-2)
+        q, p = _mul(pq, lq), pp + _rotate(pq, lo)
+        for n, j in enumerate(joints):
+            wq[j], wp[j] = q[..., n, :], p[..., n, :]
+    return jnp.stack(wq, axis=-2), jnp.stack(wp, axis=-2)
 
 
 def forward_kinematics(
