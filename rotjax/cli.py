@@ -95,9 +95,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="skip the spline section (each spline against the torque-minimal reference)",
     )
     sub.add_parser("demo", help="print a few conversions")
+    pb = sub.add_parser("bench", help="the crowd benchmark (the seed's §6; XLA's defaults)")
+    pb.add_argument("--quick", action="store_true", help="50 and 1000 characters only")
+    pb.add_argument("--json", metavar="PATH", help="write the rows as JSON")
+    pb.add_argument("--frames", type=int, default=50, help="frames timed per row (median)")
+    pb.add_argument("--spline", default="CatmullRom", help="the spline class of the "
+                    "quaternion path (a name in rotjax.spline.SPLINES)")
+    pb.add_argument("--paths", help="comma-separated path name prefixes to run (default all)")
+    pb.add_argument("--sizes", help="comma-separated CxB sizes, e.g. 50x31,1000x31")
+    pb.add_argument("--scipy-max", type=int, default=1000,
+                    help="the largest character count for the scipy path (a loop over bones)")
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
     from rotjax import _compile
 
+    if args.command == "bench":  # a runtime benchmark: XLA's defaults, optimized kernels
+        from rotjax import _crowd
+
+        return _crowd.main(args)
     if _compile.wanted():  # before the first computation (rotjax.fast_cpu_compile)
         _compile.fast_cpu_compile(optimize_kernels=False)  # compile-bound, small sizes
     if args.command == "demo":

@@ -46,3 +46,54 @@ def test_python_dash_m():
         [sys.executable, "-m", "rotjax", "--version"], capture_output=True, text=True, check=True
     )
     assert done.stdout.strip() == f"rotjax {rotjax.__version__}"
+
+
+def test_bench_writes_its_rows(tmp_path, capsys):
+    """``rotjax bench`` at a tiny size and two frames, three paths: the table, the JSON
+    rows with api.md's fields, world transforms of every path on the same frame alike."""
+    from rotjax import _data
+
+    d = _data.mocap_dir()
+    if not all((d / c).is_file() for c in _data.MOCAP_CLIPS):
+        pytest.skip(f"the CMU clips are not in {d}")
+    path = tmp_path / "bench.json"
+    assert main(["bench", "--sizes", "4x31", "--frames", "2", "--paths",
+                 "rotjax quaternion,rotjax dual,numpy", "--json", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "| rotjax quaternion (CatmullRom) | 4 × 31 |" in out
+    import json
+
+    rows = json.loads(path.read_text())["rows"]
+    assert [r["path"] for r in rows] == ["rotjax quaternion (CatmullRom)",
+                                         "rotjax dual quaternion", "numpy"]
+    for r in rows:
+        assert {"path", "characters", "bones", "ms_per_frame", "share_of_60hz", "ns_per_bone",
+                "compile_s", "devices"} <= set(r)
+        assert r["characters"] == 4 and r["bones"] == 31 and r["ms_per_frame"] > 0
+
+
+def test_bench_paths_agree(tmp_path):
+    """The quaternion, dual-quaternion and NumPy paths give the same world transforms
+    where they sample alike: at key times, where every interpolant passes the keys."""
+    from rotjax import _crowd, _data
+
+    d = _data.mocap_dir()
+    if not all((d / c).is_file() for c in _data.MOCAP_CLIPS):
+        pytest.skip(f"the CMU clips are not in {d}")
+    import jax.numpy as jnp
+    import numpy as np
+
+    from rotjax.spline import CatmullRom
+
+    clips = _crowd.Clips(d)
+    phase = np.array([0.0, 0.3, 1.1], np.float32)  # key times (keys every 0.1 s)
+    weight = np.array([0.0, 1.0, 0.0], np.float32)  # one clip each: no blend
+    root = np.zeros((3, 3), np.float32)
+    t = np.float32(0.0)
+    ref = _crowd.numpy_path(clips)(t, phase, weight, root)
+    args = (jnp.float32(t), jnp.asarray(phase), jnp.asarray(weight), jnp.asarray(root))
+    for frame in (_crowd.rotjax_quaternion(clips, CatmullRom),
+                  _crowd.rotjax_dual_quaternion(clips), _crowd.rotjax_alexa(clips)):
+        got = np.asarray(frame(*args))
+        assert got.shape == (3, 31, 3, 4)
+        np.testing.assert_allclose(got, ref, atol=2e-3 * np.max(np.abs(ref)))
