@@ -1,9 +1,9 @@
 """Shared fixtures: the dtype under test, with x64 switched on only inside float64 tests;
-two test workers (pytest-xdist, one test file per worker) when xdist is installed and no
-``-n`` was given; one JAX persistent compilation cache per run, shared by the workers;
-XLA:CPU's faster-compiling emitters and LLVM at -O0 (:func:`rotjax.fast_cpu_compile`; the
-suite is bound by compiles, at small sizes) unless ``ROTJAX_XLA_DEFAULTS=1`` or
-``XLA_FLAGS`` chooses them.
+two test workers (pytest-xdist, one test file per worker, the heaviest files first) when
+xdist is installed and no ``-n`` was given; one JAX persistent compilation cache per run,
+shared by the workers; XLA:CPU's faster-compiling emitters and LLVM at -O0
+(:func:`rotjax.fast_cpu_compile`; the suite is bound by compiles, at small sizes) unless
+``ROTJAX_XLA_DEFAULTS=1`` or ``XLA_FLAGS`` chooses them.
 """
 
 from __future__ import annotations
@@ -43,6 +43,26 @@ def pytest_configure(config: pytest.Config) -> None:
     jax.config.update("jax_compilation_cache_dir", os.environ[_CACHE_ENV])
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.1)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+
+# The heaviest files first (their --durations sums, measured on this machine): xdist's
+# loadfile hands whole files to the workers in collection order, so a long file that
+# starts last leaves the other worker idle at the end.
+_HEAVY_FIRST = (
+    "test_fit.py",
+    "test_torque_minimal.py",
+    "test_affine.py",
+    "test_spline_derivatives.py",
+    "test_measure.py",
+    "test_spline.py",
+    "test_audit.py",
+    "test_torque_minimal_gradient.py",
+)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    rank = {name: i for i, name in enumerate(_HEAVY_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable otherwise
+
 
 settings.register_profile("rotjax", max_examples=60, deadline=None, derandomize=True)
 settings.load_profile("rotjax")

@@ -49,23 +49,23 @@ def test_python_dash_m():
 
 
 def test_bench_writes_its_rows(tmp_path, capsys):
-    """``rotjax bench`` at a tiny size and two frames, three paths: the table, the JSON
-    rows with api.md's fields, world transforms of every path on the same frame alike."""
+    """``rotjax bench`` at a tiny size and two frames, two paths: the table and the JSON
+    rows with api.md's fields."""
     from rotjax import _data
 
     d = _data.mocap_dir()
     if not all((d / c).is_file() for c in _data.MOCAP_CLIPS):
         pytest.skip(f"the CMU clips are not in {d}")
     path = tmp_path / "bench.json"
+    # the NumPy path and one jitted one (their results: test_bench_paths_agree)
     assert main(["bench", "--sizes", "4x31", "--frames", "2", "--paths",
-                 "rotjax quaternion,rotjax dual,numpy", "--json", str(path)]) == 0
+                 "rotjax dual,numpy", "--json", str(path)]) == 0
     out = capsys.readouterr().out
-    assert "| rotjax quaternion (CatmullRom) | 4 × 31 |" in out
+    assert "| rotjax dual quaternion | 4 × 31 |" in out and "| numpy | 4 × 31 |" in out
     import json
 
     rows = json.loads(path.read_text())["rows"]
-    assert [r["path"] for r in rows] == ["rotjax quaternion (CatmullRom)",
-                                         "rotjax dual quaternion", "numpy"]
+    assert [r["path"] for r in rows] == ["rotjax dual quaternion", "numpy"]
     for r in rows:
         assert {"path", "characters", "bones", "ms_per_frame", "share_of_60hz", "ns_per_bone",
                 "compile_s", "devices"} <= set(r)

@@ -144,9 +144,11 @@ def test_derivatives_agree_with_measure(cls, x64):
 
 @pytest.mark.parametrize("cls", CLASSES, ids=lambda c: c.__name__)
 def test_at_one_time_per_track(cls, x64):
-    """``at(t)``, ``angular_velocity_at`` and ``angular_acceleration_at`` with one time
-    per track (broadcasting against the batch, extrapolation included) equal the
-    spline's own evaluation of each track at its time; under ``jit`` and ``grad`` too."""
+    """``at(t)`` with one time per track (broadcasting against the batch, extrapolation
+    included) equals the spline's own evaluation of each track at its time, for every
+    class (each declares which of its fields are per track); for one class also
+    ``angular_velocity_at`` (both frames), ``angular_acceleration_at``, ``at`` under an
+    outer ``jit`` and its derivative in ``t`` (the same generic code for every class)."""
     times, keys = track(2, batch=(3, 2))
     s = build(cls, times, keys, jnp.float64)
     assert s.batch_shape == (3, 2)
@@ -160,22 +162,25 @@ def test_at_one_time_per_track(cls, x64):
 
     flat = t.reshape(-1)
     np.testing.assert_allclose(s.at(t), own(s(flat)), atol=1e-14)
-    np.testing.assert_allclose(s.angular_velocity_at(t, "space"),
-                               own(s.angular_velocity(flat, "space")), atol=1e-12)
+    # one time for every track, or one per row, broadcasts
+    np.testing.assert_allclose(s.at(t[0, 0]), s.at(jnp.full((3, 2), t[0, 0])), atol=0)
+    np.testing.assert_allclose(s.at(t[:, :1]), s.at(jnp.broadcast_to(t[:, :1], (3, 2))),
+                               atol=0)
+    with pytest.raises(ValueError, match=r"^t: expected a shape that broadcasts to the tracks"):
+        s.at(jnp.zeros(4))
+    if cls is not C2Spline:
+        return
+    for frame in ("body", "space"):
+        np.testing.assert_allclose(s.angular_velocity_at(t, frame),
+                                   own(s.angular_velocity(flat, frame)), atol=1e-12)
     np.testing.assert_allclose(s.angular_acceleration_at(t), own(s.angular_acceleration(flat)),
                                atol=1e-11 * scale(s, 2))
-    # one time for every track broadcasts; so does one per row
-    np.testing.assert_allclose(s.at(t[0, 0]), np.asarray(s(t[0, 0])), atol=1e-14)
-    assert s.at(t[:, :1]).shape == (3, 2, 4)
-    # under jit, with the spline as an argument, and the derivative in t is ω's
     at = eqx.filter_jit(lambda sp, t: sp.at(t))
     np.testing.assert_allclose(at(s, t), s.at(t), atol=1e-14)
     dq = jax.jacfwd(lambda u: s.at(u)[0, 0])(t[0, 0])
     w = s.angular_velocity_at(t)[0, 0]
     np.testing.assert_allclose(2 * np.asarray(rj.multiply(rj.conjugate(s.at(t)[0, 0]), dq))[1:],
                                w, atol=1e-10)
-    with pytest.raises(ValueError, match=r"^t: expected a shape that broadcasts to the tracks"):
-        s.at(jnp.zeros(4))
 
 
 def _uniform_tangents(keys):
