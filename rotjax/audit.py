@@ -287,18 +287,24 @@ def energy_ratio(spline, reference, t0: float, t1: float, n: int = 1024) -> np.n
     torque-minimal; ∞ for a spline whose angular velocity jumps at the knots
     (``continuity = 0``). The one computation of the ratio, for the audit and the
     benchmark."""
-    e_ref = np.asarray(measure.torque_energy(reference, t0, t1, n=n))
+    return np.asarray(_torque_energy(spline, t0, t1, n)) / np.asarray(
+        _torque_energy(reference, t0, t1, n))
+
+
+def _torque_energy(spline, t0: float, t1: float, n: int):
+    """:func:`rotjax.measure.torque_energy`, but ∞ for a spline whose ω jumps at the knots
+    (``continuity = 0``): ω̇ has impulses there, which the quadrature of the segments'
+    (zero) ω̇ cannot see."""
+    energy = measure.torque_energy(spline, t0, t1, n=n)
     if getattr(type(spline), "continuity", 2) == 0:
-        # ω jumps at the knots: ω̇ has impulses there, which the quadrature of the
-        # segments' (zero) ω̇ cannot see; the energy is infinite
-        return np.full(e_ref.shape, np.inf)
-    return np.asarray(measure.torque_energy(spline, t0, t1, n=n)) / e_ref
+        return jnp.full_like(energy, jnp.inf)
+    return energy
 
 
 def _spline_energy(s, t0, t1, ts):
     """``(∫|ω̇|² dt, speed CV)`` per track of a spline; the speed at the quadrature's
     nodes ``ts``, so that both come from one compiled derivative of the spline."""
-    energy = measure.torque_energy(s, t0, t1, n=SPLINE_QUADRATURE)
+    energy = _torque_energy(s, t0, t1, SPLINE_QUADRATURE)
     speed = jnp.linalg.norm(s.angular_velocity(ts), axis=-1)
     return energy, jnp.std(speed, axis=-1) / jnp.mean(speed, axis=-1)
 
@@ -323,11 +329,7 @@ def _spline_rows(progress: Callable[[str], None] | None) -> list[Callable]:
         if progress:
             progress(f"splines: {cls.__name__}")
         # built as users build it (eagerly: C2Spline's fallback compiles only if needed)
-        s = cls(times, keys)
-        energy, cv = measure_one(s, t0, t1, ts)
-        if cls.continuity == 0:  # impulses at the knots (energy_ratio)
-            energy = jnp.full_like(energy, jnp.inf)
-        return energy, cv
+        return measure_one(cls(times, keys), t0, t1, ts)
 
     return [reference] + [lambda c=cls: one(c) for cls in sp.SPLINES]
 
