@@ -85,17 +85,11 @@ def _bracket(t, duration: float, k: int):
 
 def _down_the_tree(clips: Clips, local, root, compose: Callable, place: Callable):
     """World transforms from local ones ``local (C, B, ...)`` by ``compose(parent,
-    child)``, level by level (static slices), the roots placed by ``place``."""
-    b = local.shape[1]
-    world = [None] * b
-    for r in clips.roots:
-        world[r] = place(local[:, r], root)
-    for joints, parents in clips.levels:
-        pw = jnp.stack([world[p] for p in parents], axis=1)
-        lw = jnp.stack([local[:, j] for j in joints], axis=1)
-        out = compose(pw, lw)
-        for n, j in enumerate(joints):
-            world[j] = out[:, n]
+    child)`` (:func:`rotjax.skeleton._compose_tree`), the roots placed by
+    ``place(local, root)``."""
+    joints = [local[:, j] for j in range(local.shape[1])]
+    world = skeleton._compose_tree(clips.levels, clips.roots, joints, compose,
+                                   lambda x: place(x, root))
     return jnp.stack(world, axis=1)
 
 
@@ -160,14 +154,6 @@ def rotjax_dual_quaternion(clips: Clips) -> Callable:
     return lambda *a: frame(dqs, *a)
 
 
-def _np_qmul(p, q):
-    pw, px, py, pz = np.moveaxis(p, -1, 0)
-    qw, qx, qy, qz = np.moveaxis(q, -1, 0)
-    return np.stack([pw * qw - px * qx - py * qy - pz * qz, pw * qx + px * qw + py * qz - pz * qy,
-                     pw * qy - px * qz + py * qw + pz * qx, pw * qz + px * qy - py * qx + pz * qw],
-                    axis=-1)
-
-
 def _np_nlerp(a, b, u):
     s = np.where(np.sum(a * b, axis=-1, keepdims=True) < 0, -1.0, 1.0)
     out = (1 - u) * a + u * s * b
@@ -201,7 +187,7 @@ def numpy_path(clips: Clips) -> Callable:
         for joints, parents in clips.levels:
             pq = np.stack([wq[p] for p in parents], 1)
             pp = np.stack([wp[p] for p in parents], 1)
-            nq = _np_qmul(pq, q[:, list(joints)])
+            nq = _data.qmul(pq, q[:, list(joints)])
             rm = _np_matrix(pq)
             npos = pp + np.einsum("cjab,jb->cja", rm, clips.offsets[list(joints)])
             for n, j in enumerate(joints):
@@ -215,7 +201,7 @@ def numpy_path(clips: Clips) -> Callable:
 def scipy_path(clips: Clips) -> Callable:
     from scipy.spatial.transform import Rotation, Slerp
 
-    slerps = [[Slerp(t.astype(float), Rotation.from_quat(rj_np_xyzw(k[b])))
+    slerps = [[Slerp(t.astype(float), Rotation.from_quat(np.roll(k[b], -1, axis=-1)))
                for b in range(k.shape[0])] for t, k in zip(clips.times, clips.keys, strict=True)]
 
     def frame(t, phase, weight, root):
@@ -237,10 +223,6 @@ def scipy_path(clips: Clips) -> Callable:
         return np.concatenate([m, np.stack(pos, 1)[..., None]], axis=-1)
 
     return frame
-
-
-def rj_np_xyzw(q):
-    return np.concatenate([q[..., 1:], q[..., :1]], axis=-1)
 
 
 def jaxlie_path(clips: Clips) -> Callable | None:

@@ -33,9 +33,11 @@ def unit(v: np.ndarray) -> np.ndarray:
 
 
 def qmul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Hamilton product ``p ⊗ q`` of scalar-first quaternions (float64 NumPy)."""
-    pw, px, py, pz = np.moveaxis(np.asarray(p, float), -1, 0)
-    qw, qx, qy, qz = np.moveaxis(np.asarray(q, float), -1, 0)
+    """Hamilton product ``p ⊗ q`` of scalar-first quaternions (NumPy; float64 for the
+    references here, float32 kept for the crowd benchmark's NumPy path)."""
+    dt = np.result_type(np.asarray(p).dtype, np.asarray(q).dtype, np.float32)
+    pw, px, py, pz = np.moveaxis(np.asarray(p, dt), -1, 0)
+    qw, qx, qy, qz = np.moveaxis(np.asarray(q, dt), -1, 0)
     return np.stack(
         [
             pw * qw - px * qx - py * qy - pz * qz,

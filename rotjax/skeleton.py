@@ -234,28 +234,44 @@ def _levels(parents: object):
     ), tuple(int(j) for j in np.flatnonzero(p < 0))
 
 
+def _compose_tree(levels, roots, local: list, compose, place) -> list:
+    """World values of every joint from its local one (``local``: one pytree per joint),
+    level by level: ``place(local[r])`` for each root, then for each level
+    ``compose(parents' world values, joints' local values)`` on the level's joints stacked
+    along a new leading axis. Joints are picked by static indices (slices and stacks, no
+    gather or scatter), so that arrays sharded over their batch axes (``jax.sharding``,
+    explicit axes) keep their sharding. The one tree composition: quaternions here, 4×4
+    matrices and dual quaternions in ``rotjax bench``."""
+
+    def stacked(values):
+        return jax.tree.map(lambda *xs: jnp.stack(xs), *values)
+
+    world = list(local)
+    for r in roots:
+        world[r] = place(local[r])
+    for joints, parents in levels:  # one batched step per level of the tree (static)
+        out = compose(stacked([world[p] for p in parents]), stacked([local[j] for j in joints]))
+        for n, j in enumerate(joints):
+            world[j] = jax.tree.map(lambda x, n=n: x[n], out)
+    return world
+
+
 @functools.partial(jax.jit, static_argnums=(0, 1))
 def _fk(levels, roots, offsets, rotations, root_positions):
-    """Level by level; joints are picked by static indices (slices and stacks, no gather
-    or scatter), so that arrays sharded over the batch axes (``jax.sharding``, explicit
-    axes) keep their sharding."""
-    b = rotations.shape[-2]
     batch = rotations.shape[:-2]
     offsets = jnp.broadcast_to(offsets, batch + offsets.shape[-2:])
-    wq: list[Array | None] = [None] * b
-    wp: list[Array | None] = [None] * b
-    for r in roots:
-        wq[r] = rotations[..., r, :]
-        wp[r] = root_positions + offsets[..., r, :]
-    for joints, parents in levels:  # one batched step per level of the tree (static)
-        pq = jnp.stack([wq[p] for p in parents], axis=-2)
-        pp = jnp.stack([wp[p] for p in parents], axis=-2)
-        lq = jnp.stack([rotations[..., j, :] for j in joints], axis=-2)
-        lo = jnp.stack([offsets[..., j, :] for j in joints], axis=-2)
-        q, p = _mul(pq, lq), pp + _rotate(pq, lo)
-        for n, j in enumerate(joints):
-            wq[j], wp[j] = q[..., n, :], p[..., n, :]
-    return jnp.stack(wq, axis=-2), jnp.stack(wp, axis=-2)
+    local = [(rotations[..., j, :], offsets[..., j, :]) for j in range(rotations.shape[-2])]
+
+    def compose(parent, child):
+        (pq, pp), (lq, lo) = parent, child
+        return _mul(pq, lq), pp + _rotate(pq, lo)
+
+    def place(child):
+        return child[0], root_positions + child[1]
+
+    world = _compose_tree(levels, roots, local, compose, place)
+    return (jnp.stack([q for q, _ in world], axis=-2),
+            jnp.stack([p for _, p in world], axis=-2))
 
 
 def forward_kinematics(
