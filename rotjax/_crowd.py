@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import platform
 import sys
 import time
@@ -37,9 +38,11 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.sharding import NamedSharding
+from jax.sharding import PartitionSpec as P
 
 import rotjax as rj
-from rotjax import _data, affine, dualquat, skeleton
+from rotjax import _compile, _data, affine, dualquat, skeleton
 from rotjax import spline as sp
 
 KEY_STEP = 12  # frames between keys: 120 Hz / 12 = 10 Hz
@@ -313,6 +316,17 @@ def _time(frame: Callable, args_of: Callable, frames: int, is_jax: bool) -> tupl
     return median, max(first - median, 0.0)
 
 
+def _sharded(c: int):
+    """``(put, devices)``: ``put`` places a per-character array sharded over its first
+    axis on a mesh of every device (``jax.make_mesh``, explicit axes), when there are
+    several and they divide ``c``; else the identity and 1."""
+    n = len(jax.devices())
+    if n == 1 or c % n:
+        return jnp.asarray, 1
+    sharding = NamedSharding(jax.make_mesh((n,), ("characters",)), P("characters"))
+    return (lambda x: jax.device_put(x, sharding)), n
+
+
 def run(directory: Path, sizes, frames: int, spline_name: str, paths: set[str] | None,
         scipy_max: int, progress: Callable[[str], None]) -> dict:
     clips = Clips(directory)
@@ -331,7 +345,8 @@ def run(directory: Path, sizes, frames: int, spline_name: str, paths: set[str] |
         if b != len(clips.parents):
             raise ValueError(f"sizes: the clips have {len(clips.parents)} bones, got {c}x{b}")
         phase, weight, grid = _inputs(c)
-        jx = (jnp.asarray(phase), jnp.asarray(weight), jnp.asarray(grid))
+        put, devices = _sharded(c)
+        jx = (put(phase), put(weight), put(grid))
         for name, (build, is_jax) in builders.items():
             if paths is not None and not any(name.startswith(p) for p in paths):
                 continue
@@ -356,7 +371,7 @@ def run(directory: Path, sizes, frames: int, spline_name: str, paths: set[str] |
                 "path": name, "characters": c, "bones": b, "ms_per_frame": ms,
                 "share_of_60hz": ms / FRAME_BUDGET_MS, "ns_per_bone": ms * 1e6 / (c * b),
                 "compile_s": compile_s if is_jax else 0.0,
-                "devices": len(jax.devices()) if is_jax else 1,
+                "devices": devices if is_jax else 1,
                 "bound_ms": bound_ms,
             })
     return {"rows": rows, "frames": frames, "spline": spline_name,
@@ -392,6 +407,26 @@ def main(args) -> int:
         print(f"rotjax bench needs the CMU clips {', '.join(_data.MOCAP_CLIPS)} in {directory} "
               "(set ROTJAX_MOCAP_DIR)", file=sys.stderr)
         return 2
+    if args.plot:
+        try:
+            import matplotlib  # noqa: F401
+        except ImportError:
+            print("rotjax bench --plot needs matplotlib: pip install 'rotjax[plot]' "
+                  "(or pip install matplotlib)", file=sys.stderr)
+            return 2
+    cpu = args.cpu_devices if args.cpu_devices is not None else os.cpu_count() or 1
+    if cpu < 1:
+        print(f"--cpu-devices: expected a positive integer, got {cpu}", file=sys.stderr)
+        return 2
+    # read once, when the backend starts (so not here when it has: in a test, say);
+    # ignored by GPU and TPU backends
+    if not _compile._backend_started():
+        jax.config.update("jax_num_cpu_devices", cpu)
+    elif args.cpu_devices is not None and jax.default_backend() == "cpu" and len(
+            jax.devices()) != cpu:
+        print(f"--cpu-devices: JAX has started with {len(jax.devices())} CPU devices; "
+              "the count is fixed then", file=sys.stderr)
+        return 2
     sizes = QUICK_SIZES if args.quick else FULL_SIZES
     if args.sizes:
         sizes = tuple((int(c), int(b)) for c, b in (s.split("x") for s in args.sizes.split(",")))
@@ -407,4 +442,9 @@ def main(args) -> int:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(result, indent=1))
         print(f"wrote {path}", file=sys.stderr)
+    if args.plot:
+        from rotjax._plots import plot_crowd
+
+        for path in plot_crowd(result, args.plot):
+            print(f"wrote {path}", file=sys.stderr)
     return 0

@@ -62,3 +62,39 @@ def plot_audit(result, out_dir: str | Path, pair: str | None = None) -> list[Pat
     fig.savefig(dev_path)
     plt.close(fig)
     return [speed_path, dev_path]
+
+
+def plot_crowd(result: dict, out_dir: str | Path) -> list[Path]:
+    """Write ``crowd.png`` for ``rotjax bench --plot``: ms a frame against bones a frame
+    (characters × bones), log-log, one line per path, with the 60 Hz frame budget and the
+    memory-bandwidth bound of each size. Returns the paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = result["rows"]
+    fig, ax = plt.subplots(figsize=(7.5, 4.6), dpi=120)
+    markers = "osD^v<>p"
+    for i, path in enumerate(dict.fromkeys(r["path"] for r in rows)):
+        mine = sorted((r["characters"] * r["bones"], r["ms_per_frame"]) for r in rows
+                      if r["path"] == path)
+        ax.plot(*zip(*mine, strict=True), marker=markers[i % len(markers)], label=path)
+    bound = sorted({(r["characters"] * r["bones"], r["bound_ms"]) for r in rows})
+    ax.plot(*zip(*bound, strict=True), "k:", label="bandwidth bound (measured copy rate)")
+    ax.axhline(1000.0 / 60.0, color="r", ls="--", lw=1, label="60 Hz frame (16.7 ms)")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("bones a frame (characters × bones)")
+    ax.set_ylabel("ms a frame")
+    ax.set_title(f"Crowd: sample, blend, forward kinematics ({result['backend']}, "
+                 f"{max(r['devices'] for r in rows)} device(s))")
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    path = out / "crowd.png"
+    fig.savefig(path)
+    plt.close(fig)
+    return [path]

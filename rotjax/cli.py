@@ -105,6 +105,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     pb.add_argument("--sizes", help="comma-separated CxB sizes, e.g. 50x31,1000x31")
     pb.add_argument("--scipy-max", type=int, default=1000,
                     help="the largest character count for the scipy path (a loop over bones)")
+    pb.add_argument("--plot", metavar="DIR", help="write crowd.png (needs matplotlib)")
+    pb.add_argument("--cpu-devices", type=int, default=None, metavar="N",
+                    help="on CPU, split the host into N JAX devices (jax_num_cpu_devices; "
+                    "default one per core); the characters are sharded over all devices")
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
     from rotjax import _compile
 

@@ -350,7 +350,12 @@ def _fit(problem: _Problem, samples, weights, rates, sigma, gyro_sigma, smoothin
         args = (base, samples, sqrt_w, rates, sigma, gyro_sigma, smoothing)
         x0 = jnp.zeros((k, 3), dtype)
         sol = optx.least_squares(
-            problem.residuals,
+            # Rematerialized: optimistix keeps the residuals' linearization in its loop
+            # state, and without remat that is every intermediate of the spline code
+            # (about 840 arrays here, each carried, selected and copied by the loop and
+            # its conds: 33k traced operations for one CumulativeBSpline fit, 20k with
+            # it; the fit's compile halves, its gradient's trace drops by a third).
+            jax.checkpoint(lambda d, a: problem.residuals(d, a)),
             optx.LevenbergMarquardt(rtol=rtol, atol=atol, norm=optx.rms_norm, linear_solver=solver),
             x0,
             args,
@@ -367,6 +372,9 @@ def _fit(problem: _Problem, samples, weights, rates, sigma, gyro_sigma, smoothin
         ok = finite & (sol.result == optx.RESULTS.successful)
         return keys, ok, sol.stats["num_steps"], res, jnp.sum(r * r)
 
+    if samples.shape[0] == 1:  # one track: no vmap (its batching rules double the trace)
+        out = one(base[0], samples[0], sqrt_w[0], rates[0])
+        return jax.tree.map(lambda x: x[None], out)
     return jax.vmap(one)(base, samples, sqrt_w, rates)
 
 

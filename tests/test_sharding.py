@@ -1,7 +1,8 @@
 """Arrays sharded over their batch axes (``jax.sharding``, explicit axes as
 ``jax.make_mesh`` makes them by default): forward kinematics and the splines built from
 keys give the unsharded results and keep the sharding, on 8 host devices in a subprocess
-(the device count is fixed when JAX starts)."""
+(the device count is fixed when JAX starts). The solvers (``C2Spline``'s Newton, the
+torque-minimal spline's) run per device on their own tracks."""
 
 from __future__ import annotations
 
@@ -9,6 +10,10 @@ import os
 import subprocess
 import sys
 import textwrap
+
+import pytest
+
+from rotjax import spline as sp
 
 SCRIPT = textwrap.dedent(
     """
@@ -40,13 +45,35 @@ SCRIPT = textwrap.dedent(
     ts = jnp.linspace(-0.2, 3.2, 9)
     done = []
     for cls in sp.SPLINES:
-        if cls is sp.C2Spline:
-            continue  # not yet: its Newton solve fails on sharded keys
         s = cls(times, shard(keys))
         out = s(ts)
         assert float(jnp.max(jnp.abs(out - cls(times, keys)(ts)))) < 1e-14, cls.__name__
         assert out.sharding.spec[0] == "c", (cls.__name__, out.sharding)
         done.append(cls.__name__)
+    # C2Spline's Newton solve runs per device (rotjax._sharding.map_tracks): under jit,
+    # and through the continuation fallback (with max_steps=4, plain Newton converges on
+    # 3 of the 16 tracks, the fallback on the rest)
+    c2 = jax.jit(lambda k: sp.C2Spline(times, k)(ts))
+    assert float(jnp.max(jnp.abs(c2(shard(keys)) - sp.C2Spline(times, keys)(ts)))) < 1e-14
+    assert not bool(jnp.all(sp.C2Spline(times, keys, max_steps=4, robust=False).converged))
+    want, got = sp.C2Spline(times, keys, max_steps=4), sp.C2Spline(times, shard(keys),
+                                                                   max_steps=4)
+    assert bool(jnp.all(got.converged))
+    assert float(jnp.max(jnp.abs(want(ts) - got(ts)))) < 1e-14
+    assert got.rates.sharding.spec[0] == "c", got.rates.sharding
+    # the torque-minimal spline (Newton, then Levenberg-Marquardt per failing track)
+    k8 = rj.random(jax.random.key(2), (8, 4))
+    t4 = np.array([0.0, 1.0, 2.0, 3.0])
+    want = sp.torque_minimal_spline(t4, k8, samples_per_segment=4)
+    got = sp.torque_minimal_spline(t4, shard(k8), samples_per_segment=4)
+    assert bool(jnp.all(got.converged))
+    assert float(jnp.max(jnp.abs(want(ts) - got(ts)))) < 1e-12
+    assert got(ts).sharding.spec[0] == "c"
+    done.append("torque_minimal_spline")
+    # auto mesh axes: XLA's propagation shards the solve (no per-device map needed)
+    auto = jax.make_mesh((8,), ("c",), axis_types=(jax.sharding.AxisType.Auto,))
+    got = sp.C2Spline(times, jax.device_put(keys, NamedSharding(auto, P("c"))))
+    assert float(jnp.max(jnp.abs(got(ts) - sp.C2Spline(times, keys)(ts)))) < 1e-14
     print("ok", " ".join(done))
     """
 )
@@ -60,4 +87,50 @@ def test_sharded_forward_kinematics_and_splines():
                          text=True, timeout=600)
     assert run.returncode == 0, run.stderr[-3000:]
     assert run.stdout.split()[0] == "ok"
-    assert len(run.stdout.split()) == 1 + 6  # every class but C2Spline
+    assert run.stdout.split()[1:] == [c.__name__ for c in sp.SPLINES] + ["torque_minimal_spline"]
+
+
+CROWD = textwrap.dedent(
+    """
+    import json, sys
+    from rotjax.cli import main
+    # the first computation of the process: --cpu-devices sets the device count
+    assert main(["bench", "--cpu-devices", "8", "--sizes", "16x31", "--frames", "2",
+                 "--paths", "rotjax", "--json", sys.argv[1]]) == 0
+    import jax, jax.numpy as jnp, numpy as np
+    from rotjax import _crowd, _data
+    from rotjax.spline import CatmullRom
+    assert len(jax.devices()) == 8
+    rows = json.load(open(sys.argv[1]))["rows"]
+    assert [r["devices"] for r in rows] == [8, 8, 8], rows
+    clips = _crowd.Clips(_data.mocap_dir())
+    phase, weight, grid = _crowd._inputs(16)
+    put, n = _crowd._sharded(16)
+    assert n == 8
+    t = jnp.float32(0.35)
+    for frame in (_crowd.rotjax_quaternion(clips, CatmullRom), _crowd.rotjax_alexa(clips),
+                  _crowd.rotjax_dual_quaternion(clips)):
+        want = frame(t, *(jnp.asarray(x) for x in (phase, weight, grid)))
+        got = frame(t, put(phase), put(weight), put(grid))
+        assert got.sharding.spec[0] == "characters", got.sharding
+        err = float(jnp.max(jnp.abs(want - got)))
+        assert err <= 1e-5 * float(jnp.max(jnp.abs(want))), err
+    print("ok")
+    """
+)
+
+
+def test_sharded_crowd(tmp_path):
+    """``rotjax bench --cpu-devices 8``: the characters sharded over 8 host devices, the
+    rows say so, and every rotjax path's frame equals the unsharded one."""
+    from rotjax import _data
+
+    d = _data.mocap_dir()
+    if not all((d / c).is_file() for c in _data.MOCAP_CLIPS):
+        pytest.skip(f"the CMU clips are not in {d}")
+    env = dict(os.environ)
+    env["JAX_PLATFORMS"] = "cpu"
+    run = subprocess.run([sys.executable, "-c", CROWD, str(tmp_path / "rows.json")], env=env,
+                         capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert run.stdout.split()[-1] == "ok"

@@ -29,6 +29,8 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.sharding import NamedSharding
+from jax.sharding import PartitionSpec as P
 
 from rotjax import _checking
 from rotjax._arrays import (
@@ -44,6 +46,7 @@ from rotjax._arrays import (
 from rotjax._kinematics import _check_frame, rates
 from rotjax._neighbors import _unflip
 from rotjax._quat import _normalize, _rotate
+from rotjax._sharding import batch_spec
 from rotjax.spline._cubic import hermite
 
 __all__ = ["AbstractSpline", "AbstractQuaternionCubic"]
@@ -120,9 +123,28 @@ def fallback_where_failed(
     if bad.size == 0:
         return outputs
     size = min(ok_host.size, 1 << (bad.size - 1).bit_length())
+    found = batch_spec(ok, 1)
+    if found is None:
+        idx = np.concatenate([bad, np.full(size - bad.size, bad[0])])
+        again = fallback(*(x[idx] for x in inputs))
+        return tuple(a.at[bad].set(b[: bad.size]) for a, b in zip(outputs, again, strict=True))
+    # Sharded over explicit mesh axes: a gather or scatter of sharded arrays by host
+    # indices does not type-check, so the failing tracks are gathered on the host, padded
+    # to a multiple of the devices and sharded like the batch (the fallback runs per
+    # device, :func:`rotjax._sharding.map_tracks`), and merged on the host.
+    mesh, spec = found
+    names = spec[0] if isinstance(spec[0], tuple) else (spec[0],)
+    m = int(np.prod([mesh.shape[n] for n in names]))
+    size = min(ok_host.size, -(-size // m) * m)
     idx = np.concatenate([bad, np.full(size - bad.size, bad[0])])
-    again = fallback(*(x[idx] for x in inputs))
-    return tuple(a.at[bad].set(b[: bad.size]) for a, b in zip(outputs, again, strict=True))
+    sharding = NamedSharding(mesh, P(*spec))
+    again = fallback(*(jax.device_put(np.asarray(x)[idx], sharding) for x in inputs))
+    merged = []
+    for a, b in zip(outputs, again, strict=True):
+        host = np.array(a)
+        host[bad] = np.asarray(b)[: bad.size]
+        merged.append(jax.device_put(host, a.sharding))
+    return tuple(merged)
 
 
 def check_boundary(boundary: object, allowed: tuple[str, ...]) -> str:

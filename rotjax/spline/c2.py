@@ -18,6 +18,7 @@ from rotjax._banded import BlockBanded
 from rotjax._lie import _exp, _jacobian, _log, _slopes
 from rotjax._neighbors import _unflip
 from rotjax._quat import _conj, _distance, _mul
+from rotjax._sharding import map_tracks
 from rotjax.spline._base import (
     AbstractSpline,
     check_boundary,
@@ -319,8 +320,9 @@ def _build(times, keys, ends, boundary, max_steps):
     delta = _log(_mul(_conj(keys[..., :-1, :]), keys[..., 1:, :]))
     h = jnp.diff(times)
     batch, k = keys.shape[:-2], keys.shape[-2]
-    w, ok, res = _solve(delta.reshape((-1, k - 1, 3)), h, ends.reshape((-1, 2, 3)),
-                        boundary, max_steps)
+    # per device on its own tracks when the keys are sharded (:mod:`rotjax._sharding`)
+    w, ok, res = map_tracks(lambda d, e, h: _solve(d, h, e, boundary, max_steps),
+                            (delta.reshape((-1, k - 1, 3)), ends.reshape((-1, 2, 3))), (h,), 1)
     w = w.reshape(batch + (k, 3))
     return keys, delta, h, (w, ok, res), _coefficients(w, delta, h)
 
@@ -421,7 +423,8 @@ class C2Spline(AbstractSpline):
             # (:func:`~rotjax.spline._base.fallback_where_failed`)
             flat = (w.reshape((-1, k, 3)), ok, res)
             new = fallback_where_failed(
-                flat, ok, lambda d, e: _fallback(d, h, e, boundary, max_steps),
+                flat, ok, lambda d, e: map_tracks(
+                    lambda d, e, h: _fallback(d, h, e, boundary, max_steps), (d, e), (h,), 1),
                 (delta.reshape((-1, k - 1, 3)), ends.reshape((-1, 2, 3))),
             )
             if new is not flat:

@@ -49,6 +49,7 @@ from rotjax._arrays import Array, ArrayLike
 from rotjax._banded import BlockBanded
 from rotjax._lie import _exp, _log
 from rotjax._quat import _conj, _mul
+from rotjax._sharding import map_tracks
 from rotjax.spline._base import (
     AbstractSpline,
     check_boundary,
@@ -217,9 +218,12 @@ def _optimize(flat_base, times, flat_ends, m, boundary, max_steps, fallback):
     k = (flat_base.shape[-2] - 1) // m + 1
     tau = jnp.repeat(jnp.diff(times) / m, m)
     one = _lm_one if fallback else _newton_one
-    return jax.vmap(lambda b, e: one(b, tau, e, _free(k, m), boundary, max_steps))(
-        flat_base, flat_ends
-    )
+
+    def run(b, e, tau):
+        return jax.vmap(lambda b, e: one(b, tau, e, _free(k, m), boundary, max_steps))(b, e)
+
+    # per device on its own tracks when the keys are sharded (:mod:`rotjax._sharding`)
+    return map_tracks(run, (flat_base, flat_ends), (tau,), 1)
 
 
 def _solve_all(flat_base, times, flat_ends, m, boundary, max_steps):
