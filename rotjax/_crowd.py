@@ -316,19 +316,25 @@ def _time(frame: Callable, args_of: Callable, frames: int, is_jax: bool) -> tupl
     return median, max(first - median, 0.0)
 
 
-def _sharded(c: int):
+SHARD_MIN = 5000  # characters; below, one device is faster (measured, README)
+
+
+def _sharded(c: int, least: int = 1):
     """``(put, devices)``: ``put`` places a per-character array sharded over its first
-    axis on a mesh of every device (``jax.make_mesh``, explicit axes), when there are
-    several and they divide ``c``; else the identity and 1."""
+    axis on a mesh of every device, when there are several and they divide ``c``; else
+    the identity and 1. The mesh axis is of auto type (XLA's sharding propagation
+    partitions the frame): a spline sampled at explicitly sharded times does not trace
+    yet (``searchsorted`` meets an empty mesh)."""
     n = len(jax.devices())
-    if n == 1 or c % n:
+    if n == 1 or c % n or c < least:
         return jnp.asarray, 1
-    sharding = NamedSharding(jax.make_mesh((n,), ("characters",)), P("characters"))
+    mesh = jax.make_mesh((n,), ("characters",), axis_types=(jax.sharding.AxisType.Auto,))
+    sharding = NamedSharding(mesh, P("characters"))
     return (lambda x: jax.device_put(x, sharding)), n
 
 
 def run(directory: Path, sizes, frames: int, spline_name: str, paths: set[str] | None,
-        scipy_max: int, progress: Callable[[str], None]) -> dict:
+        scipy_max: int, progress: Callable[[str], None], shard_min: int = SHARD_MIN) -> dict:
     clips = Clips(directory)
     cls = next(c for c in sp.SPLINES if c.__name__ == spline_name)
     builders = {
@@ -345,7 +351,7 @@ def run(directory: Path, sizes, frames: int, spline_name: str, paths: set[str] |
         if b != len(clips.parents):
             raise ValueError(f"sizes: the clips have {len(clips.parents)} bones, got {c}x{b}")
         phase, weight, grid = _inputs(c)
-        put, devices = _sharded(c)
+        put, devices = _sharded(c, shard_min)
         jx = (put(phase), put(weight), put(grid))
         for name, (build, is_jax) in builders.items():
             if paths is not None and not any(name.startswith(p) for p in paths):
@@ -435,7 +441,8 @@ def main(args) -> int:
     def progress(msg: str) -> None:
         print(f"bench: {msg}", file=sys.stderr, flush=True)
 
-    result = run(directory, sizes, args.frames, args.spline, paths, args.scipy_max, progress)
+    result = run(directory, sizes, args.frames, args.spline, paths, args.scipy_max, progress,
+                 args.shard_min)
     print(format_markdown(result))
     if args.json:
         path = Path(args.json)

@@ -108,7 +108,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     pb.add_argument("--plot", metavar="DIR", help="write crowd.png (needs matplotlib)")
     pb.add_argument("--cpu-devices", type=int, default=None, metavar="N",
                     help="on CPU, split the host into N JAX devices (jax_num_cpu_devices; "
-                    "default one per core); the characters are sharded over all devices")
+                    "default one per core; crowds of --shard-min characters or more are "
+                    "sharded over every device)")
+    pb.add_argument("--shard-min", type=int, default=5000, metavar="C",
+                    help="shard crowds of at least C characters (smaller ones run faster "
+                    "on one device)")
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
     from rotjax import _compile
 

@@ -97,3 +97,17 @@ def test_bench_paths_agree(tmp_path):
         got = np.asarray(frame(*args))
         assert got.shape == (3, 31, 3, 4)
         np.testing.assert_allclose(got, ref, atol=2e-3 * np.max(np.abs(ref)))
+
+
+def test_bench_plot(tmp_path):
+    """``rotjax bench --plot DIR`` writes crowd.png (with matplotlib, the plot extra)."""
+    pytest.importorskip("matplotlib")
+    from rotjax import _data
+
+    d = _data.mocap_dir()
+    if not all((d / c).is_file() for c in _data.MOCAP_CLIPS):
+        pytest.skip(f"the CMU clips are not in {d}")
+    assert main(["bench", "--sizes", "2x31,4x31", "--frames", "2", "--paths", "numpy",
+                 "--plot", str(tmp_path)]) == 0
+    png = tmp_path / "crowd.png"
+    assert png.is_file() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -96,6 +96,7 @@ CROWD = textwrap.dedent(
     from rotjax.cli import main
     # the first computation of the process: --cpu-devices sets the device count
     assert main(["bench", "--cpu-devices", "8", "--sizes", "16x31", "--frames", "2",
+                 "--shard-min", "16",
                  "--paths", "rotjax", "--json", sys.argv[1]]) == 0
     import jax, jax.numpy as jnp, numpy as np
     from rotjax import _crowd, _data
@@ -106,6 +107,7 @@ CROWD = textwrap.dedent(
     clips = _crowd.Clips(_data.mocap_dir())
     phase, weight, grid = _crowd._inputs(16)
     put, n = _crowd._sharded(16)
+    assert _crowd._sharded(16, 17)[1] == 1  # below --shard-min: one device
     assert n == 8
     t = jnp.float32(0.35)
     for frame in (_crowd.rotjax_quaternion(clips, CatmullRom), _crowd.rotjax_alexa(clips),
