@@ -103,7 +103,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     "quaternion path (a name in rotjax.spline.SPLINES)")
     pb.add_argument("--paths", help="comma-separated path name prefixes to run (default all)")
     pb.add_argument("--sizes", help="comma-separated CxB sizes, e.g. 50x31,1000x31")
-    pb.add_argument("--scipy-max", type=int, default=1000,
+    pb.add_argument("--scipy-max", type=int, default=10_000,
                     help="the largest character count for the scipy path (a loop over bones)")
     pb.add_argument("--plot", metavar="DIR", help="write crowd.png (needs matplotlib)")
     pb.add_argument("--cpu-devices", type=int, default=None, metavar="N",

@@ -381,7 +381,12 @@ def _index(spline: AbstractSpline, ts: Array, left: Array) -> Array:
 @eqx.filter_jit
 def _values(spline: AbstractSpline, ts: Array, left: Array) -> Array:
     """The curve at ``ts``: one compilation per spline type, shapes and dtype."""
-    return spline._segment(_index(spline, ts, left), ts)
+    out = spline._segment(_index(spline, ts, left), ts)
+    # The curve materialized once: without the barrier XLA:CPU fused the evaluation
+    # (searches, gathers, exponentials) into each consumer of a component (the four
+    # slices of component-wise code downstream), computing it several times. Measured in
+    # `rotjax bench` (10⁴ × 31 bones, CatmullRom, one device): 28.4 → 18.0 ms a frame.
+    return jax.lax.optimization_barrier(out)
 
 
 @eqx.filter_jit
