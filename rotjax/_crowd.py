@@ -389,10 +389,11 @@ def format_markdown(result: dict) -> str:
     lines = [f"Crowd benchmark: {result['frames']} frames a row (median), float32, JAX "
              f"{result['jax']} on {result['backend']}; copy rate "
              f"{result['copy_rate_gb_s']:.1f} GB/s (the bound: the bytes a frame must move)",
-             "", "| path | characters × bones | ms a frame | share of 60 Hz | ns a bone | "
-             "bound (ms) | compile (s) |", "| --- | --- | ---: | ---: | ---: | ---: | ---: |"]
+             "", "| path | characters × bones | devices | ms a frame | share of 60 Hz | "
+             "ns a bone | bound (ms) | compile (s) |",
+             "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for r in result["rows"]:
-        lines.append(f"| {r['path']} | {r['characters']} × {r['bones']} | "
+        lines.append(f"| {r['path']} | {r['characters']} × {r['bones']} | {r['devices']} | "
                      f"{r['ms_per_frame']:.3f} | {100 * r['share_of_60hz']:.2f} % | "
                      f"{r['ns_per_bone']:.1f} | {r['bound_ms']:.3f} | {r['compile_s']:.2f} |")
     quat = {(r["characters"]): r["ms_per_frame"] for r in result["rows"]
