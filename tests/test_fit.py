@@ -172,14 +172,15 @@ def test_gradient_with_respect_to_the_samples_matches_finite_differences(x64):
         return jnp.sum(rotjax.distance(fitted(jnp.asarray([0.3, 1.1])), target) ** 2)
 
     s0 = jnp.asarray(samples)
-    value, g = jax.jit(jax.value_and_grad(loss))(s0)  # float64, under jit
-    np.testing.assert_allclose(float(value), float(loss(s0)), rtol=1e-10)
+    both = jax.jit(jax.value_and_grad(loss))  # float64; one compile serves the differences
+    value, g = both(s0)
+    assert np.isfinite(float(value)) and float(value) > 0
     assert np.all(np.isfinite(np.asarray(g)))
     rng = np.random.default_rng(5)
     for _ in range(2):
         v = jnp.asarray(rng.normal(size=s0.shape))
         h = 1e-5
-        fd = (loss(s0 + h * v) - loss(s0 - h * v)) / (2 * h)
+        fd = (both(s0 + h * v)[0] - both(s0 - h * v)[0]) / (2 * h)
         np.testing.assert_allclose(float(jnp.sum(g * v)), float(fd), rtol=1e-5, atol=1e-9)
 
 

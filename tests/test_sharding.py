@@ -52,14 +52,17 @@ SCRIPT = textwrap.dedent(
         done.append(cls.__name__)
     # C2Spline's Newton solve runs per device (rotjax._sharding.map_tracks): under jit,
     # and through the continuation fallback (with max_steps=4, plain Newton converges on
-    # 3 of the 16 tracks, the fallback on the rest)
+    # 3 of the 16 tracks, the fallback on the rest); converged, the rates agree with the
+    # unsharded default build's to Newton's tolerance (1e-10)
+    want = sp.C2Spline(times, keys)
     c2 = jax.jit(lambda k: sp.C2Spline(times, k)(ts))
-    assert float(jnp.max(jnp.abs(c2(shard(keys)) - sp.C2Spline(times, keys)(ts)))) < 1e-14
-    assert not bool(jnp.all(sp.C2Spline(times, keys, max_steps=4, robust=False).converged))
-    want, got = sp.C2Spline(times, keys, max_steps=4), sp.C2Spline(times, shard(keys),
-                                                                   max_steps=4)
+    assert float(jnp.max(jnp.abs(c2(shard(keys)) - want(ts)))) < 1e-14
+    sk = shard(keys)
+    assert not bool(jnp.all(sp.C2Spline(times, sk, max_steps=4, robust=False).converged))
+    got = sp.C2Spline(times, sk, max_steps=4)
     assert bool(jnp.all(got.converged))
-    assert float(jnp.max(jnp.abs(want(ts) - got(ts)))) < 1e-14
+    assert float(jnp.max(jnp.abs(want.rates - got.rates))) < 1e-8 * float(
+        jnp.max(jnp.abs(want.rates)))
     assert got.rates.sharding.spec[0] == "c", got.rates.sharding
     # the torque-minimal spline (Newton, then Levenberg-Marquardt per failing track)
     k8 = rj.random(jax.random.key(2), (8, 4))
