@@ -44,18 +44,41 @@ def pytest_configure(config: pytest.Config) -> None:
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.1)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
-# The heaviest files first (their --durations sums, measured on this machine): xdist's
-# loadfile hands whole files to the workers in collection order, so a long file that
-# starts last leaves the other worker idle at the end.
+# Every file, the heaviest first (their --durations sums on this machine, one run):
+# xdist's loadfile hands whole files to the workers in this order, so the last files to
+# start are the shortest and neither worker idles long at the end. A file not listed
+# runs last.
 _HEAVY_FIRST = (
-    "test_fit.py",
-    "test_torque_minimal.py",
-    "test_affine.py",
-    "test_spline_derivatives.py",
-    "test_measure.py",
-    "test_spline.py",
-    "test_audit.py",
-    "test_torque_minimal_gradient.py",
+    "test_fit.py",  # 189 s
+    "test_affine.py",  # 100 s
+    "test_derivatives.py",  # 69 s
+    "test_spline.py",  # 68 s
+    "test_measure.py",  # 60 s
+    "test_spline_derivatives.py",  # 59 s
+    "test_conversions.py",  # 50 s
+    "test_sharding.py",  # 48 s
+    "test_fuzz.py",  # 44 s
+    "test_interpolate.py",  # 42 s
+    "test_torque_minimal.py",  # 37 s
+    "test_blend.py",  # 30 s
+    "test_audit.py",  # 23 s
+    "test_dtypes.py",  # 19 s
+    "test_wahba.py",  # 19 s
+    "test_dualquat.py",  # 14 s
+    "test_torque_minimal_gradient.py",  # 13 s
+    "test_cli.py",  # 13 s
+    "test_examples.py",  # 13 s
+    "test_quaternion.py",  # 11 s
+    "test_neighborhood.py",  # 11 s
+    "test_banded.py",  # 10 s
+    "test_so3.py",  # 9 s
+    "test_losses.py",  # 7 s
+    "test_skeleton.py",  # 4 s
+    "test_checking.py",  # 3 s
+    "test_data.py",  # 2 s
+    "test_counterexamples.py",  # 2 s
+    "test_errors.py",  # 1 s
+    "test_compile.py",  # 0 s
 )
 
 
