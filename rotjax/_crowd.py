@@ -322,9 +322,8 @@ SHARD_MIN = 5000  # characters; below, one device is faster (measured, README)
 def _sharded(c: int, least: int = 1):
     """``(put, devices)``: ``put`` places a per-character array sharded over its first
     axis on a mesh of every device, when there are several and they divide ``c``; else
-    the identity and 1. The mesh axis is of auto type (XLA's sharding propagation
-    partitions the frame): a spline sampled at explicitly sharded times does not trace
-    yet (``searchsorted`` meets an empty mesh)."""
+    the identity and 1. The mesh axis is of auto type, so that XLA's sharding
+    propagation partitions every path's frame as it is written."""
     n = len(jax.devices())
     if n == 1 or c % n or c < least:
         return jnp.asarray, 1

@@ -48,12 +48,14 @@ def map_tracks(fn: Callable, batched: Sequence[Any], shared: Sequence[Any],
     """``fn(*batched, *shared)``, where every array of ``batched`` and every output has
     the same ``batch_ndim`` leading batch axes and the tracks are independent.
 
-    When the first of ``batched`` is sharded over its batch axes on explicit mesh axes,
+    When one of ``batched`` is sharded over its batch axes on explicit mesh axes (the
+    first such sets the spec),
     ``fn`` runs once per device on that device's tracks (``jax.shard_map``; ``batched``
     resharded to the same batch spec, ``shared`` replicated), and every output comes back
     sharded like the input; otherwise it is a plain call.
     """
-    found = batch_spec(batched[0], batch_ndim)
+    found = next((f for f in (batch_spec(b, batch_ndim) for b in batched) if f is not None),
+                 None)
     if found is None:
         return fn(*batched, *shared)
     mesh, spec = found

@@ -1,6 +1,7 @@
 """Arrays sharded over their batch axes (``jax.sharding``, explicit axes as
 ``jax.make_mesh`` makes them by default): forward kinematics and the splines built from
-keys give the unsharded results and keep the sharding, on 8 host devices in a subprocess
+keys, sampled at sharded times or one time per sharded track, give the unsharded
+results and keep the sharding, on 8 host devices in a subprocess
 (the device count is fixed when JAX starts). The solvers (``C2Spline``'s Newton, the
 torque-minimal spline's) run per device on their own tracks."""
 
@@ -44,11 +45,20 @@ SCRIPT = textwrap.dedent(
     keys = rj.random(jax.random.key(0), (16, 6))
     ts = jnp.linspace(-0.2, 3.2, 9)
     done = []
+    t16 = jnp.linspace(-0.2, 3.2, 16)
     for cls in sp.SPLINES:
         s = cls(times, shard(keys))
+        plain = cls(times, keys)
         out = s(ts)
-        assert float(jnp.max(jnp.abs(out - cls(times, keys)(ts)))) < 1e-14, cls.__name__
+        assert float(jnp.max(jnp.abs(out - plain(ts)))) < 1e-14, cls.__name__
         assert out.sharding.spec[0] == "c", (cls.__name__, out.sharding)
+        # sampled at sharded times (each device its own), and one time per sharded track
+        got = plain.angular_velocity(shard(t16))
+        assert float(jnp.max(jnp.abs(got - plain.angular_velocity(t16)))) < 1e-12
+        assert got.sharding.spec[-2] == "c", (cls.__name__, got.sharding)
+        got = s.at(shard(t16))
+        assert float(jnp.max(jnp.abs(got - plain.at(t16)))) < 1e-14, cls.__name__
+        assert got.sharding.spec[0] == "c", (cls.__name__, got.sharding)
         done.append(cls.__name__)
     # C2Spline's Newton solve runs per device (rotjax._sharding.map_tracks): under jit,
     # and through the continuation fallback (with max_steps=4, plain Newton converges on

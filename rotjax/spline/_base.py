@@ -46,7 +46,7 @@ from rotjax._arrays import (
 from rotjax._kinematics import _check_frame, rates
 from rotjax._neighbors import _unflip
 from rotjax._quat import _normalize, _rotate
-from rotjax._sharding import batch_spec
+from rotjax._sharding import batch_spec, map_tracks
 from rotjax.spline._cubic import hermite
 
 __all__ = ["AbstractSpline", "AbstractQuaternionCubic"]
@@ -308,7 +308,17 @@ class AbstractSpline(eqx.Module):
         ts = jnp.broadcast_to(t, batch).astype(self.times.dtype).reshape(n)
         leaves = _batched_leaves(self)
         flat = [x.reshape((n,) + x.shape[len(batch):]) for x in leaves]
-        out = _at_kernel(self, flat, ts, order, frame)
+        # Per device on its own tracks when tracks or times are sharded (rotjax._sharding):
+        # the spline's shared arrays travel as a replicated argument (shard_map cannot
+        # close over arrays on an explicit mesh), its per-track arrays as placeholders
+        # (the kernel puts each track's in).
+        template = _with_leaves(self, [jnp.zeros(x.shape[1:], x.dtype) for x in flat])
+        arrays, rest = eqx.partition(template, eqx.is_array)
+
+        def kernel(*a):
+            return _at_kernel(eqx.combine(a[-1], rest), list(a[:-2]), a[-2], order, frame)
+
+        out = map_tracks(kernel, (*flat, ts), (arrays,), 1)
         return out.reshape(batch + out.shape[1:])
 
     def _evaluate(self, t: ArrayLike, order: int, frame: str, side: str) -> Array:
@@ -317,6 +327,9 @@ class AbstractSpline(eqx.Module):
         if t.ndim > 1:
             raise ValueError(f"t: expected a scalar or shape (T,), got shape {t.shape}")
         ts = jnp.atleast_1d(t).astype(self.times.dtype)
+        found = batch_spec(ts, 1)
+        if found is not None:
+            return _on_sharded_times(self, ts, order, frame, side, found)
         left = jnp.asarray(side == "left")
         if order == 0:
             out = _values(self, ts, left)
@@ -326,6 +339,23 @@ class AbstractSpline(eqx.Module):
             if frame == "space":
                 out = _rotate(q, out)
         return out[..., 0, :] if t.ndim == 0 else out
+
+
+def _on_sharded_times(spline: AbstractSpline, ts: Array, order: int, frame: str, side: str,
+                      found: tuple) -> Array:
+    """The curve (or a rate) at times ``ts (T,)`` sharded over explicit mesh axes: each
+    device evaluates its own times (``jax.shard_map``) on a replicated copy of the
+    spline, and the result ``(..., T, ·)`` is sharded along ``T`` like ``ts``. (Traced
+    directly, the segment search and the gathers by sharded indices do not type-check.)"""
+    mesh, spec = found
+    replicated = NamedSharding(mesh, P())
+    spline = jax.tree.map(
+        lambda x: jax.sharding.reshard(x, replicated) if eqx.is_array(x) else x, spline)
+    nb = len(spline.batch_shape)
+    mapped = jax.shard_map(lambda s, t: s._evaluate(t, order, frame, side), mesh=mesh,
+                           in_specs=(P(), P(*spec)), out_specs=P(*(None,) * nb, spec[0], None),
+                           check_vma=False)
+    return mapped(spline, ts)
 
 
 def _batched_paths(spline: AbstractSpline) -> list[Callable]:
