@@ -20,6 +20,11 @@ from jax.sharding import NamedSharding
 from jax.sharding import PartitionSpec as P
 
 
+def axis_names(entry: Any) -> tuple:
+    """The mesh axis names of one ``PartitionSpec`` entry (None, a name or a tuple)."""
+    return () if entry is None else entry if isinstance(entry, tuple) else (entry,)
+
+
 def batch_spec(x: Any, batch_ndim: int) -> tuple[Any, tuple] | None:
     """``(mesh, spec of the first batch_ndim axes)`` when ``x`` (an array or a tracer) is
     sharded over some of those axes on explicit mesh axes; None otherwise (unsharded, or
@@ -36,7 +41,7 @@ def batch_spec(x: Any, batch_ndim: int) -> tuple[Any, tuple] | None:
         return None
     spec = tuple(sharding.spec)[:batch_ndim]
     spec += (None,) * (batch_ndim - len(spec))
-    names = [n for s in spec if s is not None for n in (s if isinstance(s, tuple) else (s,))]
+    names = [n for s in spec for n in axis_names(s)]
     types = dict(zip(sharding.mesh.axis_names, sharding.mesh.axis_types, strict=True))
     if not names or any(types[n] != jax.sharding.AxisType.Explicit for n in names):
         return None

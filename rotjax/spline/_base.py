@@ -46,7 +46,7 @@ from rotjax._arrays import (
 from rotjax._kinematics import _check_frame, rates
 from rotjax._neighbors import _unflip
 from rotjax._quat import _normalize, _rotate
-from rotjax._sharding import batch_spec, map_tracks
+from rotjax._sharding import axis_names, batch_spec, map_tracks
 from rotjax.spline._cubic import hermite
 
 __all__ = ["AbstractSpline", "AbstractQuaternionCubic"]
@@ -133,8 +133,7 @@ def fallback_where_failed(
     # to a multiple of the devices and sharded like the batch (the fallback runs per
     # device, :func:`rotjax._sharding.map_tracks`), and merged on the host.
     mesh, spec = found
-    names = spec[0] if isinstance(spec[0], tuple) else (spec[0],)
-    m = int(np.prod([mesh.shape[n] for n in names]))
+    m = int(np.prod([mesh.shape[n] for n in axis_names(spec[0])]))
     size = min(ok_host.size, -(-size // m) * m)
     idx = np.concatenate([bad, np.full(size - bad.size, bad[0])])
     sharding = NamedSharding(mesh, P(*spec))
@@ -308,17 +307,20 @@ class AbstractSpline(eqx.Module):
         ts = jnp.broadcast_to(t, batch).astype(self.times.dtype).reshape(n)
         leaves = _batched_leaves(self)
         flat = [x.reshape((n,) + x.shape[len(batch):]) for x in leaves]
-        # Per device on its own tracks when tracks or times are sharded (rotjax._sharding):
-        # the spline's shared arrays travel as a replicated argument (shard_map cannot
-        # close over arrays on an explicit mesh), its per-track arrays as placeholders
-        # (the kernel puts each track's in).
-        template = _with_leaves(self, [jnp.zeros(x.shape[1:], x.dtype) for x in flat])
-        arrays, rest = eqx.partition(template, eqx.is_array)
+        if all(batch_spec(x, 1) is None for x in (*flat, ts)):
+            out = _at_kernel(self, flat, ts, order, frame)
+        else:
+            # Per device on its own tracks (rotjax._sharding): the spline's shared arrays
+            # travel as a replicated argument (shard_map cannot close over arrays on an
+            # explicit mesh), its per-track arrays as placeholders (the kernel puts each
+            # track's in).
+            template = _with_leaves(self, [jnp.zeros(x.shape[1:], x.dtype) for x in flat])
+            arrays, rest = eqx.partition(template, eqx.is_array)
 
-        def kernel(*a):
-            return _at_kernel(eqx.combine(a[-1], rest), list(a[:-2]), a[-2], order, frame)
+            def kernel(*a):
+                return _at_kernel(eqx.combine(a[-1], rest), list(a[:-2]), a[-2], order, frame)
 
-        out = map_tracks(kernel, (*flat, ts), (arrays,), 1)
+            out = map_tracks(kernel, (*flat, ts), (arrays,), 1)
         return out.reshape(batch + out.shape[1:])
 
     def _evaluate(self, t: ArrayLike, order: int, frame: str, side: str) -> Array:
