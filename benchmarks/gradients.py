@@ -118,22 +118,21 @@ def _jaxlie_quat(m):
 
 
 def decoders() -> list[tuple[str, int, Callable]]:
-    out = [
-        ("rotjax.from_6d", 6, rj.from_6d),
-        ("6D: jnp Gram–Schmidt → jax.scipy from_matrix", 6,
-         lambda x: _scipy_quat(_gram_schmidt(x))),
-    ]
-    if jaxlie is not None:
-        out.append(("6D: jnp Gram–Schmidt → jaxlie from_matrix", 6,
-                    lambda x: _jaxlie_quat(_gram_schmidt(x))))
-    out += [
-        ("rotjax.from_9d", 9, lambda x: rj.from_9d(x.reshape(x.shape[:-1] + (3, 3)))),
-        ("9D: jnp.linalg.svd → jax.scipy from_matrix", 9,
-         lambda x: _scipy_quat(_svd_projection(x))),
-    ]
-    if jaxlie is not None:
-        out.append(("9D: jnp.linalg.svd → jaxlie from_matrix", 9,
-                    lambda x: _jaxlie_quat(_svd_projection(x))))
+    """``(name, input dimension, decoder)``: rotjax's, then the hand-written projection
+    decoded by jax.scipy (and by jaxlie when installed), for 6D and 9D; 10D has no matrix
+    step."""
+    out = []
+    for dim, ours, how, project in (
+        (6, rj.from_6d, "jnp Gram–Schmidt", _gram_schmidt),
+        (9, lambda x: rj.from_9d(x.reshape(x.shape[:-1] + (3, 3))), "jnp.linalg.svd",
+         _svd_projection),
+    ):
+        out.append((f"rotjax.from_{dim}d", dim, ours))
+        out.append((f"{dim}D: {how} → jax.scipy from_matrix", dim,
+                    lambda x, p=project: _scipy_quat(p(x))))
+        if jaxlie is not None:
+            out.append((f"{dim}D: {how} → jaxlie from_matrix", dim,
+                        lambda x, p=project: _jaxlie_quat(p(x))))
     out += [
         ("rotjax.from_10d", 10, rj.from_10d),
         ("10D: jnp.linalg.eigh, smallest eigenvector", 10, _eigh_quaternion),

@@ -316,7 +316,7 @@ def _time(frame: Callable, args_of: Callable, frames: int, is_jax: bool) -> tupl
     return median, max(first - median, 0.0)
 
 
-SHARD_MIN = 5000  # characters; below, one device is faster (measured, README)
+SHARD_MIN = 5000  # characters (--shard-min); below, one device is faster (README)
 
 
 def _sharded(c: int, least: int = 1):
@@ -442,7 +442,7 @@ def main(args) -> int:
         print(f"bench: {msg}", file=sys.stderr, flush=True)
 
     result = run(directory, sizes, args.frames, args.spline, paths, args.scipy_max, progress,
-                 args.shard_min)
+                 SHARD_MIN if args.shard_min is None else args.shard_min)
     print(format_markdown(result))
     if args.json:
         path = Path(args.json)

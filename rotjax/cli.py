@@ -110,9 +110,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="on CPU, split the host into N JAX devices (jax_num_cpu_devices; "
                     "default one per core; crowds of --shard-min characters or more are "
                     "sharded over every device)")
-    pb.add_argument("--shard-min", type=int, default=5000, metavar="C",
-                    help="shard crowds of at least C characters (smaller ones run faster "
-                    "on one device)")
+    pb.add_argument("--shard-min", type=int, default=None, metavar="C",
+                    help="shard crowds of at least C characters (default 5000; smaller "
+                    "ones run faster on one device)")
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
     from rotjax import _compile
 
