@@ -36,7 +36,11 @@ def as_float_array(x: ArrayLike, name: str) -> Array:
         arr = x
     else:
         try:
-            arr = jnp.asarray(x)
+            # Evaluated now even under an outer jit: a Python or NumPy value stays a
+            # concrete array, so the checks on it run and decisions on its value (a
+            # smoothing of 0 in rotjax.fit) are made while tracing.
+            with jax.ensure_compile_time_eval():
+                arr = jnp.asarray(x)
         except (TypeError, ValueError) as err:
             raise TypeError(
                 f"{name}: expected an array of floats, got {type(x).__name__}"
@@ -44,7 +48,8 @@ def as_float_array(x: ArrayLike, name: str) -> Array:
     if jnp.issubdtype(arr.dtype, jnp.complexfloating) or arr.dtype == jnp.bool_:
         raise TypeError(f"{name}: expected a real floating array, got dtype {arr.dtype}")
     if not jnp.issubdtype(arr.dtype, jnp.floating):
-        arr = arr.astype(jnp.result_type(float))
+        with jax.ensure_compile_time_eval():
+            arr = arr.astype(jnp.result_type(float))
     if _checking.active():
         arr = _checking.finite(arr, name)
     return arr

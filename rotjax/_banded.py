@@ -29,11 +29,20 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import lineax as lx
+import optimistix as optx
 
 from rotjax._arrays import Array
 from rotjax._matrix import _inverse, _safe_inverse
 
-__all__ = ["probes", "materialize", "band_transpose", "factor", "solve", "BlockBanded"]
+__all__ = [
+    "probes",
+    "materialize",
+    "band_transpose",
+    "factor",
+    "solve",
+    "BlockBanded",
+    "SymmetricImplicitAdjoint",
+]
 
 
 def probes(n: int, b: int, p: int, dtype) -> Array:
@@ -166,11 +175,14 @@ class BlockBanded(lx.AbstractLinearSolver):
             raise ValueError("BlockBanded: expected a square operator on (n, b) arrays")
         n, b = struct.shape
         band = materialize(operator.mv, n, b, self.bandwidth, struct.dtype)
-        return band, factor(band, self.safe), (operator if self.refine else None)
+        # A symmetric operator is its own transpose: the transposed solve (implicit
+        # differentiation in reverse mode) reuses these factors.
+        symmetric = lx.is_symmetric(operator)
+        return band, factor(band, self.safe), (operator if self.refine else None), symmetric
 
     def compute(self, state, vector, options):
         del options
-        _, factors, operator = state
+        _, factors, operator, _ = state
         x = solve(factors, vector)
         if self.refine:
             def step(_, x):
@@ -180,13 +192,30 @@ class BlockBanded(lx.AbstractLinearSolver):
         return x, lx.RESULTS.successful, {}
 
     def transpose(self, state, options):
-        band, _, operator = state
+        band, _, operator, symmetric = state
+        if symmetric:
+            return state, options
         bt = band_transpose(band)
-        return ((bt, factor(bt, self.safe), None if operator is None else operator.transpose()),
-                options)
+        return ((bt, factor(bt, self.safe), None if operator is None else operator.transpose(),
+                 False), options)
 
     def conj(self, state, options):
         return state, options
 
     def assume_full_rank(self) -> bool:
         return True
+
+
+class SymmetricImplicitAdjoint(optx.ImplicitAdjoint):
+    """``optimistix.ImplicitAdjoint`` for a solve whose implicit operator, the Jacobian
+    of its optimality condition in the unknowns, is symmetric: the Hessian of a
+    least-squares objective ``½|r|²`` (``optimistix.least_squares``, whose ``tags``
+    cannot say so, since its solvers apply them to the residuals' Jacobian too) or of a
+    minimized energy (a root find of its gradient). Tagged symmetric, the operator is its
+    own transpose, so that reverse-mode differentiation through the solve neither traces
+    a vector–Jacobian product of it (a second reverse pass through the residuals: a third
+    of the trace of a fit's gradient, measured) nor factors a transposed band
+    (:meth:`BlockBanded.transpose`)."""
+
+    def apply(self, primal_fn, rewrite_fn, inputs, tags):
+        return super().apply(primal_fn, rewrite_fn, inputs, frozenset(tags) | {lx.symmetric_tag})

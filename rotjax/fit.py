@@ -50,7 +50,8 @@ influence decaying like ``(2 − √3)^d ≈ 0.27^d`` over ``d`` knots) get the 
 (:class:`_DampedNormal`, :class:`~rotjax._banded.BlockBanded` ``refine``); a spline of at
 most nine keys is materialized whole. The fit is differentiable in the samples, weights
 and rates by implicit differentiation of the optimum (``optimistix.ImplicitAdjoint``, the
-band of the Hessian, refined likewise for the global classes).
+band of the Hessian, refined likewise for the global classes; the Hessian tagged
+symmetric, :class:`~rotjax._banded.SymmetricImplicitAdjoint`).
 """
 
 from __future__ import annotations
@@ -74,7 +75,7 @@ from rotjax._arrays import (
     check_last,
     is_concrete,
 )
-from rotjax._banded import BlockBanded
+from rotjax._banded import BlockBanded, SymmetricImplicitAdjoint
 from rotjax._lie import _exp, _log
 from rotjax._quat import _conj, _mul, _normalize
 from rotjax.spline._base import AbstractSpline
@@ -360,7 +361,7 @@ def _fit(problem: _Problem, samples, weights, rates, sigma, gyro_sigma, smoothin
             x0,
             args,
             max_steps=max_steps,
-            adjoint=optx.ImplicitAdjoint(linear_solver=adjoint_solver),
+            adjoint=SymmetricImplicitAdjoint(linear_solver=adjoint_solver),
             throw=False,
         )
         finite = jnp.all(jnp.isfinite(sol.value))

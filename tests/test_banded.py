@@ -13,9 +13,17 @@ import jax
 import jax.numpy as jnp
 import lineax as lx
 import numpy as np
+import optimistix as optx
 import pytest
 
-from rotjax._banded import BlockBanded, band_transpose, factor, materialize, solve
+from rotjax._banded import (
+    BlockBanded,
+    SymmetricImplicitAdjoint,
+    band_transpose,
+    factor,
+    materialize,
+    solve,
+)
 
 N = 7  # blocks: not a multiple of 2w + 1 for w = 1 or 2
 TOL = {"float32": 2e-5, "float64": 1e-12}  # relative to the largest reference entry
@@ -297,6 +305,44 @@ def test_block_banded_lineax(w, dtype):
         assert rel_err(tband, dense_to_band(a.T, b, w)) < tol, k
         assert rel_err(g_r, lam.reshape(N, b)) < tol, k
         assert rel_err(g_band, dense_to_band(-np.outer(lam, sol), b, w)) < tol, k
+
+
+def test_symmetric_operator_reuses_its_factors(dtype):
+    """A symmetric-tagged operator: ``BlockBanded.transpose`` hands back the same state
+    (no transposed band factored), and the gradient through the solve is ``A⁻¹ c``."""
+    b, w = 3, 2
+    rng = np.random.default_rng(7)
+    band = jnp.asarray(random_spd(rng, N, b, w), dtype)
+    a = band_to_dense(np.asarray(band, np.float64))
+    op = lx.FunctionLinearOperator(_operator(band).mv, jax.ShapeDtypeStruct((N, b), dtype),
+                                   lx.symmetric_tag)
+    solver = BlockBanded(bandwidth=w)
+    state = solver.init(op, {})
+    assert solver.transpose(state, {})[0] is state
+    c = jnp.asarray(rng.standard_normal((N, b)), dtype)
+    g = jax.grad(lambda r: jnp.sum(c * lx.linear_solve(op, r, solver=solver).value))(c)
+    ref = np.linalg.solve(a, np.asarray(c, np.float64).reshape(-1)).reshape(N, b)
+    assert rel_err(g, ref) < TOL[jnp.dtype(dtype).name]
+
+
+def test_symmetric_implicit_adjoint_matches_optimistix(x64):
+    """``SymmetricImplicitAdjoint`` gives the gradient of a least-squares optimum that
+    optimistix's own ``ImplicitAdjoint`` gives (``r_j = x_j² − a_j + (x_{j+1} − x_j)``,
+    a banded Hessian)."""
+    def residuals(x, a):
+        return jnp.concatenate([x * x - a, x[1:] - x[:-1]], axis=0)
+
+    def solution(a, adjoint):
+        solver = optx.LevenbergMarquardt(rtol=1e-12, atol=1e-12)
+        return optx.least_squares(residuals, solver, jnp.ones_like(a), a, adjoint=adjoint,
+                                  max_steps=200).value
+
+    a = jnp.asarray(np.random.default_rng(3).uniform(1, 2, size=(N, 3)))
+    c = jnp.asarray(np.random.default_rng(4).standard_normal((N, 3)))
+    ours = jax.grad(lambda a: jnp.sum(c * solution(
+        a, SymmetricImplicitAdjoint(linear_solver=BlockBanded(bandwidth=1)))))(a)
+    theirs = jax.grad(lambda a: jnp.sum(c * solution(a, optx.ImplicitAdjoint())))(a)
+    np.testing.assert_allclose(np.asarray(ours), np.asarray(theirs), rtol=1e-8, atol=1e-10)
 
 
 def test_block_banded_rejects_bad_operators():

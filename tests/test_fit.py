@@ -250,3 +250,24 @@ def test_bad_input_raises():
         fit_spline(object, kn, ts, s)
     with pytest.raises(TypeError, match="max_steps"):
         fit_spline(cls, kn, ts, s, max_steps=2.5)
+
+
+def test_constant_options_under_jit_are_read_while_tracing():
+    """Under an outer jit, Python constants stay concrete: a smoothing of 0 compiles no
+    smoothing term (the program equals the eager fit's), and a bad constant still raises."""
+    cls = S.CumulativeBSpline
+    ts, _, samples = _truth()
+    kn = _knots(cls)
+    s = jnp.asarray(samples[0].astype(np.float32))
+
+    def fit(x, **options):
+        return fit_spline(cls, kn, ts, x, sigma=SIGMA, max_steps=2, **options).spline.keys
+
+    def size(**options):
+        return len(str(jax.make_jaxpr(functools.partial(fit, **options))(s)).splitlines())
+
+    assert size() < size(smoothing=1e-3) * 0.8, (size(), size(smoothing=1e-3))
+    with pytest.raises(ValueError, match="sigma"):
+        jax.jit(lambda x: fit_spline(cls, kn, ts, x, sigma=0.0).spline.keys)(s)
+    with pytest.raises(ValueError, match="smoothing"):
+        jax.jit(lambda x: fit(x, smoothing=-1.0))(s)

@@ -46,7 +46,7 @@ import numpy as np
 import optimistix as optx
 
 from rotjax._arrays import Array, ArrayLike
-from rotjax._banded import BlockBanded
+from rotjax._banded import BlockBanded, SymmetricImplicitAdjoint
 from rotjax._lie import _exp, _log
 from rotjax._quat import _conj, _mul
 from rotjax._sharding import map_tracks
@@ -169,7 +169,7 @@ def _newton_one(base, tau, ends, free, boundary, max_steps):
         x0,
         args,
         max_steps=max_steps,
-        adjoint=optx.ImplicitAdjoint(linear_solver=banded),
+        adjoint=SymmetricImplicitAdjoint(linear_solver=banded),
         throw=False,
     )
     return _finish(sol, x0, args)
@@ -189,7 +189,7 @@ def _lm_one(base, tau, ends, free, boundary, max_steps):
         x0,
         args[:5],
         max_steps=max_steps,
-        adjoint=optx.ImplicitAdjoint(linear_solver=BlockBanded(bandwidth=2)),
+        adjoint=SymmetricImplicitAdjoint(linear_solver=BlockBanded(bandwidth=2)),
         throw=False,
     )
     return _finish(sol, x0, args)
