@@ -27,12 +27,13 @@ process.
 
 from __future__ import annotations
 
+import functools
 import mmap
 import os
-from collections.abc import MutableMapping
+from collections.abc import Callable, MutableMapping
 from pathlib import Path
 
-__all__ = ["fast_cpu_compile", "FAST_CPU_COMPILE_FLAG", "UNOPTIMIZED_FLAG"]
+__all__ = ["fast_cpu_compile", "solver_jit", "FAST_CPU_COMPILE_FLAG", "UNOPTIMIZED_FLAG"]
 
 FAST_CPU_COMPILE_FLAG = "--xla_cpu_use_fusion_emitters=false"
 UNOPTIMIZED_FLAG = "--xla_backend_optimization_level=0"
@@ -108,3 +109,54 @@ def fast_cpu_compile(
 def wanted() -> bool:
     """``False`` when the process asked for XLA's defaults (``ROTJAX_XLA_DEFAULTS=1``)."""
     return os.environ.get("ROTJAX_XLA_DEFAULTS", "") not in ("1", "true", "yes")
+
+
+def _top_level() -> bool:
+    """No trace is active (compile options are only accepted by a top-level jit)."""
+    try:
+        from jax._src import core
+    except ImportError:  # pragma: no cover - a jax without the private module
+        return True  # the error below then catches a nested call
+    clean = getattr(core, "trace_state_clean", None)
+    return bool(clean()) if clean is not None else True
+
+
+class _SolverJit:
+    """:func:`solver_jit`'s wrapper: ``equinox.filter_jit`` with the classic emitters as
+    a compile option, and without it from the first call on which the installed jaxlib
+    rejects the option (a jaxlib that no longer has the flag)."""
+
+    def __init__(self, fun: Callable):
+        functools.update_wrapper(self, fun)
+        import equinox as eqx
+
+        self._classic = eqx.filter_jit(fun, compiler_options={_FLAG_NAME: False})
+        self._plain = eqx.filter_jit(fun)
+        self._use_classic = _FLAG_NAME not in os.environ.get("XLA_FLAGS", "")
+
+    def __call__(self, *args, **kwargs):
+        if self._use_classic and _top_level():
+            try:
+                return self._classic(*args, **kwargs)
+            except Exception as err:
+                text = str(err)
+                if "can only be passed to top-level" in text:
+                    # traced inside an outer jit, which compiles with its own options
+                    return self._plain(*args, **kwargs)
+                if "No such compile option" not in text:
+                    raise
+                self._use_classic = False
+        return self._plain(*args, **kwargs)
+
+
+def solver_jit(fun: Callable) -> Callable:
+    """``equinox.filter_jit(fun)`` compiled with XLA:CPU's classic emitters for this
+    program alone (an XLA compile option; other backends ignore it; traced inside an outer
+    ``jit``, the call compiles with the outer program's options):
+    for rotjax's solver programs (``C2Spline``'s Newton solve, the torque-minimal
+    spline, ``fit_spline``), which compile faster *and* run faster with them (module
+    docstring: a torque-minimal solve 0.51×, ``fit_spline`` 0.42–0.94×, ``C2Spline``
+    0.94× the time). Element-wise kernels keep XLA's default, since some of them
+    (``from_6d``) run slower with the classic emitters. ``XLA_FLAGS`` choosing the
+    emitters leaves the choice to it."""
+    return _SolverJit(fun)

@@ -76,6 +76,7 @@ from rotjax._arrays import (
     is_concrete,
 )
 from rotjax._banded import BlockBanded, SymmetricImplicitAdjoint
+from rotjax._compile import solver_jit
 from rotjax._lie import _exp, _log
 from rotjax._quat import _conj, _mul, _normalize
 from rotjax.spline._base import AbstractSpline
@@ -336,7 +337,7 @@ def _tolerances(dtype) -> tuple[float, float]:
     return (1e-9, 1e-9) if jnp.finfo(dtype).bits == 64 else (1e-5, 1e-5)
 
 
-@eqx.filter_jit
+@solver_jit
 def _fit(problem: _Problem, samples, weights, rates, sigma, gyro_sigma, smoothing, max_steps):
     """Every track ``(N, …)`` fitted in one vmapped solve: ``(keys (N, K, 4), converged,
     num_steps, residuals (N, T, 3), objective)``."""

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 
+import jax
 import jax.numpy as jnp
 import pytest
 
@@ -60,3 +61,26 @@ def test_too_late_once_the_backend_has_started(monkeypatch):
 def test_xla_defaults_switch(monkeypatch, value, wanted):
     monkeypatch.setenv("ROTJAX_XLA_DEFAULTS", value)
     assert _compile.wanted() is wanted
+
+
+def _poly(x):
+    return x * x + 1.0
+
+
+def test_solver_jit_top_level_nested_and_unknown_option(monkeypatch):
+    """The classic emitters as a compile option at top level (the executable asks for
+    them), the outer jit's options when nested, and plain jit from the first call that
+    a jaxlib without the option rejects, or when XLA_FLAGS chooses the emitters."""
+    x = jnp.arange(3.0)
+    monkeypatch.setenv("XLA_FLAGS", "")  # the suite's own flags choose the emitters
+    f = _compile.solver_jit(_poly)
+    assert f.__name__ == "_poly"
+    assert jnp.array_equal(f(x), x * x + 1.0) and f._use_classic
+    assert jnp.array_equal(jax.jit(lambda y: f(y) * 2.0)(x), 2.0 * (x * x + 1.0))
+    # the option reaches XLA: an unknown one is rejected, and the wrapper falls back
+    monkeypatch.setattr(_compile, "_FLAG_NAME", "xla_cpu_no_such_flag_rotjax_test")
+    g = _compile.solver_jit(_poly)
+    assert g._use_classic
+    assert jnp.array_equal(g(x), x * x + 1.0) and not g._use_classic
+    monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_no_such_flag_rotjax_test=true")
+    assert not _compile.solver_jit(_poly)._use_classic

@@ -15,6 +15,7 @@ import optimistix as optx
 from rotjax import _banded
 from rotjax._arrays import Array, ArrayLike, cross3, is_concrete, split3
 from rotjax._banded import BlockBanded
+from rotjax._compile import solver_jit
 from rotjax._lie import _exp, _jacobian, _log, _slopes
 from rotjax._neighbors import _unflip
 from rotjax._quat import _conj, _distance, _mul
@@ -285,7 +286,7 @@ def _tolerances(dtype) -> tuple[float, float]:
     return (1e-10, 1e-10) if jnp.finfo(dtype).bits == 64 else (2e-5, 2e-5)
 
 
-@eqx.filter_jit
+@solver_jit
 def _solve(delta, h, ends, boundary, max_steps):
     """Plain Newton for every track ``delta (B, K−1, 3)``, ``ends (B, 2, 3)``: one
     compilation per shape, dtype and options."""
@@ -295,7 +296,7 @@ def _solve(delta, h, ends, boundary, max_steps):
     )(delta, ends)
 
 
-@eqx.filter_jit
+@solver_jit
 def _fallback(delta, h, ends, boundary, max_steps):
     """The continuation search (comment at :data:`STAGES`) on inputs held constant, then
     Newton with the implicit adjoint from its root, for the tracks ``delta (F, K−1, 3)``
@@ -310,7 +311,7 @@ def _fallback(delta, h, ends, boundary, max_steps):
     return jax.vmap(one)(delta, ends)
 
 
-@eqx.filter_jit
+@solver_jit
 def _build(times, keys, ends, boundary, max_steps):
     """Everything of a spline but the fallback, in one compilation per shape, dtype and
     options (separate small compiles cost about a third more): the keys unflipped, the

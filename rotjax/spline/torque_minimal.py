@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import operator
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import lineax as lx
@@ -47,6 +46,7 @@ import optimistix as optx
 
 from rotjax._arrays import Array, ArrayLike
 from rotjax._banded import BlockBanded, SymmetricImplicitAdjoint
+from rotjax._compile import solver_jit
 from rotjax._lie import _exp, _log
 from rotjax._quat import _conj, _mul
 from rotjax._sharding import map_tracks
@@ -201,7 +201,7 @@ def _sample_times(times: Array, m: int) -> Array:
     return jnp.concatenate([(times[:-1, None] + h[:, None] * frac).reshape(-1), times[-1:]])
 
 
-@eqx.filter_jit
+@solver_jit
 def _start(times, keys, m):
     """The chart: samples of the :class:`~rotjax.spline.QuaternionCubic` through the keys
     ``(..., N, 4)`` (keys at the knots, with their gradients; the rest held constant, since
@@ -213,7 +213,7 @@ def _start(times, keys, m):
     return base.at[..., knots, :].set(start.keys), start.keys
 
 
-@eqx.filter_jit
+@solver_jit
 def _optimize(flat_base, times, flat_ends, m, boundary, max_steps, fallback):
     k = (flat_base.shape[-2] - 1) // m + 1
     tau = jnp.repeat(jnp.diff(times) / m, m)
@@ -238,7 +238,7 @@ def _solve_all(flat_base, times, flat_ends, m, boundary, max_steps):
     )
 
 
-@eqx.filter_jit
+@solver_jit
 def _curve(st, samples, boundary, ends):
     # dense samples: steps of h/m, where plain Newton converges (no fallback compiled)
     if boundary == "natural":
