@@ -9,6 +9,7 @@ shared by the workers; XLA:CPU's faster-compiling emitters and LLVM at -O0
 from __future__ import annotations
 
 import os
+import shutil
 import tempfile
 
 import jax
@@ -23,6 +24,7 @@ if wanted():
     fast_cpu_compile(optimize_kernels=False)
 
 _CACHE_ENV = "ROTJAX_TEST_COMPILATION_CACHE"
+_OWN_CACHE = pytest.StashKey[str]()
 
 
 @pytest.hookimpl(tryfirst=True)
@@ -40,9 +42,17 @@ def pytest_configure(config: pytest.Config) -> None:
         # Set before the workers start, so that they inherit it: identical computations
         # compiled by both workers, or by several tests, are compiled once per run.
         os.environ[_CACHE_ENV] = tempfile.mkdtemp(prefix="rotjax-test-jax-cache-")
+        config.stash[_OWN_CACHE] = os.environ[_CACHE_ENV]
     jax.config.update("jax_compilation_cache_dir", os.environ[_CACHE_ENV])
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.1)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    own = config.stash.get(_OWN_CACHE, None)
+    if own is not None:  # this run's cache (about 50 MB): removed with the run
+        shutil.rmtree(own, ignore_errors=True)
+        os.environ.pop(_CACHE_ENV, None)
+
 
 # Every file, the heaviest first (their --durations sums on this machine, one run):
 # xdist's loadfile hands whole files to the workers in this order, so the last files to
