@@ -132,10 +132,11 @@ class _SolverJit:
 
         self._classic = eqx.filter_jit(fun, compiler_options={_FLAG_NAME: False})
         self._plain = eqx.filter_jit(fun)
-        self._use_classic = _FLAG_NAME not in os.environ.get("XLA_FLAGS", "")
+        self._use_classic = True  # until jaxlib rejects the option
 
     def __call__(self, *args, **kwargs):
-        if self._use_classic and _top_level():
+        chosen = _FLAG_NAME in os.environ.get("XLA_FLAGS", "")  # the user's choice stands
+        if self._use_classic and not chosen and _top_level():
             try:
                 return self._classic(*args, **kwargs)
             except Exception as err:

@@ -83,4 +83,5 @@ def test_solver_jit_top_level_nested_and_unknown_option(monkeypatch):
     assert g._use_classic
     assert jnp.array_equal(g(x), x * x + 1.0) and not g._use_classic
     monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_no_such_flag_rotjax_test=true")
-    assert not _compile.solver_jit(_poly)._use_classic
+    h = _compile.solver_jit(_poly)  # XLA_FLAGS chooses: the option is not passed
+    assert jnp.array_equal(h(x), x * x + 1.0) and h._use_classic
