@@ -45,6 +45,8 @@ path).
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 
@@ -234,7 +236,11 @@ def slerp(q0: ArrayLike, q1: ArrayLike, t: ArrayLike, shortest: bool = True) -> 
     near π (``q1 ≈ −q0``) make the long great circle ill-conditioned: the plane of
     ``q0, q1`` is then undefined, and at exactly ``q1 = −q0`` the result is the identity.
     """
-    q0, q1, t = _prepare(q0, q1, t)
+    return _slerp(*_prepare(q0, q1, t), bool(shortest))
+
+
+@functools.partial(jax.jit, static_argnames="shortest")
+def _slerp(q0: Array, q1: Array, t: Array, shortest: bool) -> Array:
     k, f = _unit_interval(t)
     if shortest:
         # Normalized in closed form, then one Newton step for 1/√n² on the keys as given
@@ -265,7 +271,11 @@ def nlerp(q0: ArrayLike, q1: ArrayLike, t: ArrayLike, shortest: bool = True) -> 
     fastest at ``t = ½``, by ``1/cos²(φ/2)`` for the 4D angle φ. Commutative as a blend.
     The seed's §2 and §7 ("Casey's lerp"), with the dot-sign neighborhood.
     """
-    q0, q1, t = _prepare(q0, q1, t)
+    return _nlerp(*_prepare(q0, q1, t), bool(shortest))
+
+
+@functools.partial(jax.jit, static_argnames="shortest")
+def _nlerp(q0: Array, q1: Array, t: Array, shortest: bool) -> Array:
     s, _ = _hemisphere(q0, q1, shortest)
     if not shortest:  # q0·q1 may be near −1: normalize the sum itself
         return _combine(q0, q1, 1.0 - t, t)
@@ -281,7 +291,11 @@ def nlerp_retime(q0: ArrayLike, q1: ArrayLike, t: ArrayLike, shortest: bool = Tr
     opposite (``φ → π``) the ratio is 0/0-like and ill-conditioned, as is the long great
     circle itself.
     """
-    q0, q1, t = _prepare(q0, q1, t)
+    return _nlerp_retime(*_prepare(q0, q1, t), bool(shortest))
+
+
+@functools.partial(jax.jit, static_argnames="shortest")
+def _nlerp_retime(q0: Array, q1: Array, t: Array, shortest: bool) -> Array:
     k, f = _unit_interval(t)
     if shortest:
         _, d = _hemisphere(q0, q1, shortest)
@@ -322,7 +336,11 @@ def onlerp(q0: ArrayLike, q1: ArrayLike, t: ArrayLike, shortest: bool = True) ->
     down sharply near the antipode: the error grows with the 4D angle (measured: 5.1e-4
     rad up to 90°, 2.2e-2 at 120°, 0.27 at 150°, 1.6 at 174°): use slerp there.
     """
-    q0, q1, t = _prepare(q0, q1, t)
+    return _onlerp(*_prepare(q0, q1, t), bool(shortest))
+
+
+@functools.partial(jax.jit, static_argnames="shortest")
+def _onlerp(q0: Array, q1: Array, t: Array, shortest: bool) -> Array:
     s, d = _hemisphere(q0, q1, shortest)
     tc = _onlerp_t(t, d)
     if not shortest:
@@ -343,7 +361,11 @@ def expmap_lerp(r0: ArrayLike, r1: ArrayLike, t: ArrayLike) -> Array:
     r1 = check_last(r1, 3, "r1")
     t = as_float_array(t, "t")
     broadcast_batch(("r0", r0.shape[:-1]), ("r1", r1.shape[:-1]), ("t", t.shape))
-    r0, r1, t = promote(r0, r1, t)
+    return _expmap_lerp(*promote(r0, r1, t))
+
+
+@jax.jit
+def _expmap_lerp(r0: Array, r1: Array, t: Array) -> Array:
     # Component-wise: the (..., 3) lerp stays inside the fused exp (one pass less).
     u = 1.0 - t
     return _exp(stack(*(u * a + t * b for a, b in zip(split3(r0), split3(r1), strict=True))))

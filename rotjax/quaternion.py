@@ -9,6 +9,8 @@ axis) and are safe under ``jit``, ``vmap``, ``grad``, ``jacfwd``, ``jacrev``, ``
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
 from typing import Any
 
 import jax
@@ -55,6 +57,15 @@ __all__ = [
 ]
 
 
+@functools.cache
+def _compiled(kernel: Callable) -> Callable:
+    """``jax.jit(kernel)``, one per kernel: an eager call runs one compiled program (one
+    compile per shape and dtype, then one dispatch) instead of dispatching, and on a new
+    shape compiling, each of its primitives separately; inside an outer ``jit`` it is
+    inlined."""
+    return jax.jit(kernel)
+
+
 def multiply(p: ArrayLike, q: ArrayLike) -> Array:
     """Hamilton product ``p ⊗ q``: the rotation that applies ``q`` first, then ``p``.
 
@@ -62,12 +73,12 @@ def multiply(p: ArrayLike, q: ArrayLike) -> Array:
     ``as_matrix(multiply(p, q)) == as_matrix(p) @ as_matrix(q)``.
     """
     p, q = check_pair(p, q, "p", "q", 4, 4)
-    return _mul(p, q)
+    return _compiled(_mul)(p, q)
 
 
 def conjugate(q: ArrayLike) -> Array:
     """``(w, −x, −y, −z)``; the inverse rotation for unit ``q``. Shape ``(..., 4)``."""
-    return _conj(check_last(q, 4, "q"))
+    return _compiled(_conj)(check_last(q, 4, "q"))
 
 
 def inverse(q: ArrayLike) -> Array:
@@ -88,7 +99,7 @@ def normalize(q: ArrayLike) -> Array:
 
     Shape ``(..., 4)``. The derivative is that of ``q / |q|`` (zero at ``q = 0``).
     """
-    return _normalize(check_last(q, 4, "q", unit=False))
+    return _compiled(_normalize)(check_last(q, 4, "q", unit=False))
 
 
 def canonicalize(q: ArrayLike) -> Array:
@@ -106,7 +117,7 @@ def rotate(q: ArrayLike, v: ArrayLike) -> Array:
     also scales; normalize first if unsure).
     """
     q, v = check_pair(q, v, "q", "v", 4, 3)
-    return _rotate(q, v)
+    return _compiled(_rotate)(q, v)
 
 
 def identity(shape: tuple[int, ...] | int = (), dtype: Any = None) -> Array:
@@ -130,7 +141,7 @@ def random(key: Array, shape: tuple[int, ...] | int = (), dtype: Any = None) -> 
 def dot(p: ArrayLike, q: ArrayLike) -> Array:
     """4D dot product ``p · q``; shapes ``(..., 4)`` broadcast to ``(...)``."""
     p, q = check_pair(p, q, "p", "q", 4, 4)
-    return _dot(p, q)
+    return _compiled(_dot)(p, q)
 
 
 def angle(q: ArrayLike) -> Array:
@@ -140,7 +151,7 @@ def angle(q: ArrayLike) -> Array:
     cone at θ = 0 and at θ = π, where it has no derivative: there the gradient is the zero
     subgradient, never NaN.
     """
-    return _angle(check_last(q, 4, "q"))
+    return _compiled(_angle)(check_last(q, 4, "q"))
 
 
 def distance(p: ArrayLike, q: ArrayLike) -> Array:
@@ -150,7 +161,7 @@ def distance(p: ArrayLike, q: ArrayLike) -> Array:
     and ``q → −q``; zero subgradient at 0 and π (see :func:`angle`).
     """
     p, q = check_pair(p, q, "p", "q", 4, 4)
-    return _distance(p, q)
+    return _compiled(_distance)(p, q)
 
 
 #: ``magnitude(q)``: scipy's name for the rotation angle; the same function as :func:`angle`.
