@@ -15,6 +15,8 @@ neither its value nor its derivative is NaN::
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
 from typing import Any
 
 import jax
@@ -235,3 +237,13 @@ def safe_div(num: Array, den: Array) -> Array:
     """``num / den`` with 0 where ``den == 0``, and finite derivatives there."""
     zero = den == 0
     return jnp.where(zero, 0.0, num / jnp.where(zero, 1.0, den))
+
+
+@functools.cache
+def compiled(kernel: Callable, static_argnums: tuple[int, ...] = ()) -> Callable:
+    """``jax.jit(kernel)``, one per kernel: a public function validates its arguments in
+    Python and then calls this, so that an eager call runs one compiled program (one
+    compile per shape and dtype, then one dispatch) instead of dispatching, and on a new
+    shape compiling, each of its primitives separately; inside an outer ``jit`` it is
+    inlined. ``static_argnums``: hashable non-array arguments (an Euler sequence's axes)."""
+    return jax.jit(kernel, static_argnums=static_argnums)

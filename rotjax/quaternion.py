@@ -9,8 +9,6 @@ axis) and are safe under ``jit``, ``vmap``, ``grad``, ``jacfwd``, ``jacrev``, ``
 
 from __future__ import annotations
 
-import functools
-from collections.abc import Callable
 from typing import Any
 
 import jax
@@ -23,6 +21,7 @@ from rotjax._arrays import (
     broadcast_batch,
     check_last,
     check_pair,
+    compiled,
     is_concrete,
 )
 from rotjax._dtypes import accept_sixteen_bit
@@ -57,14 +56,6 @@ __all__ = [
 ]
 
 
-@functools.cache
-def _compiled(kernel: Callable) -> Callable:
-    """``jax.jit(kernel)``, one per kernel: an eager call runs one compiled program (one
-    compile per shape and dtype, then one dispatch) instead of dispatching, and on a new
-    shape compiling, each of its primitives separately; inside an outer ``jit`` it is
-    inlined."""
-    return jax.jit(kernel)
-
 
 def multiply(p: ArrayLike, q: ArrayLike) -> Array:
     """Hamilton product ``p ⊗ q``: the rotation that applies ``q`` first, then ``p``.
@@ -73,12 +64,12 @@ def multiply(p: ArrayLike, q: ArrayLike) -> Array:
     ``as_matrix(multiply(p, q)) == as_matrix(p) @ as_matrix(q)``.
     """
     p, q = check_pair(p, q, "p", "q", 4, 4)
-    return _compiled(_mul)(p, q)
+    return compiled(_mul)(p, q)
 
 
 def conjugate(q: ArrayLike) -> Array:
     """``(w, −x, −y, −z)``; the inverse rotation for unit ``q``. Shape ``(..., 4)``."""
-    return _compiled(_conj)(check_last(q, 4, "q"))
+    return compiled(_conj)(check_last(q, 4, "q"))
 
 
 def inverse(q: ArrayLike) -> Array:
@@ -99,7 +90,7 @@ def normalize(q: ArrayLike) -> Array:
 
     Shape ``(..., 4)``. The derivative is that of ``q / |q|`` (zero at ``q = 0``).
     """
-    return _compiled(_normalize)(check_last(q, 4, "q", unit=False))
+    return compiled(_normalize)(check_last(q, 4, "q", unit=False))
 
 
 def canonicalize(q: ArrayLike) -> Array:
@@ -117,7 +108,7 @@ def rotate(q: ArrayLike, v: ArrayLike) -> Array:
     also scales; normalize first if unsure).
     """
     q, v = check_pair(q, v, "q", "v", 4, 3)
-    return _compiled(_rotate)(q, v)
+    return compiled(_rotate)(q, v)
 
 
 def identity(shape: tuple[int, ...] | int = (), dtype: Any = None) -> Array:
@@ -141,7 +132,7 @@ def random(key: Array, shape: tuple[int, ...] | int = (), dtype: Any = None) -> 
 def dot(p: ArrayLike, q: ArrayLike) -> Array:
     """4D dot product ``p · q``; shapes ``(..., 4)`` broadcast to ``(...)``."""
     p, q = check_pair(p, q, "p", "q", 4, 4)
-    return _compiled(_dot)(p, q)
+    return compiled(_dot)(p, q)
 
 
 def angle(q: ArrayLike) -> Array:
@@ -151,7 +142,7 @@ def angle(q: ArrayLike) -> Array:
     cone at θ = 0 and at θ = π, where it has no derivative: there the gradient is the zero
     subgradient, never NaN.
     """
-    return _compiled(_angle)(check_last(q, 4, "q"))
+    return compiled(_angle)(check_last(q, 4, "q"))
 
 
 def distance(p: ArrayLike, q: ArrayLike) -> Array:
@@ -161,7 +152,7 @@ def distance(p: ArrayLike, q: ArrayLike) -> Array:
     and ``q → −q``; zero subgradient at 0 and π (see :func:`angle`).
     """
     p, q = check_pair(p, q, "p", "q", 4, 4)
-    return _compiled(_distance)(p, q)
+    return compiled(_distance)(p, q)
 
 
 #: ``magnitude(q)``: scipy's name for the rotation angle; the same function as :func:`angle`.
