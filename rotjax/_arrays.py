@@ -240,10 +240,10 @@ def safe_div(num: Array, den: Array) -> Array:
 
 
 @functools.cache
-def compiled(kernel: Callable, static_argnums: tuple[int, ...] = ()) -> Callable:
+def compiled(kernel: Callable) -> Callable:
     """``jax.jit(kernel)``, one per kernel: a public function validates its arguments in
     Python and then calls this, so that an eager call runs one compiled program (one
     compile per shape and dtype, then one dispatch) instead of dispatching, and on a new
     shape compiling, each of its primitives separately; inside an outer ``jit`` it is
-    inlined. ``static_argnums``: hashable non-array arguments (an Euler sequence's axes)."""
-    return jax.jit(kernel, static_argnums=static_argnums)
+    inlined."""
+    return jax.jit(kernel)

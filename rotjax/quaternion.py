@@ -56,7 +56,6 @@ __all__ = [
 ]
 
 
-
 def multiply(p: ArrayLike, q: ArrayLike) -> Array:
     """Hamilton product ``p ⊗ q``: the rotation that applies ``q`` first, then ``p``.
 

@@ -47,6 +47,7 @@ def pytest_configure(config: pytest.Config) -> None:
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.1)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
+
 def pytest_unconfigure(config: pytest.Config) -> None:
     own = config.stash.get(_OWN_CACHE, None)
     if own is not None:  # this run's cache (about 50 MB): removed with the run

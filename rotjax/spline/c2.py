@@ -286,7 +286,7 @@ def _tolerances(dtype) -> tuple[float, float]:
     return (1e-10, 1e-10) if jnp.finfo(dtype).bits == 64 else (2e-5, 2e-5)
 
 
-@solver_jit
+@eqx.filter_jit  # only ever traced inside _build
 def _solve(delta, h, ends, boundary, max_steps):
     """Plain Newton for every track ``delta (B, K−1, 3)``, ``ends (B, 2, 3)``: one
     compilation per shape, dtype and options."""
