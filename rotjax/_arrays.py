@@ -240,10 +240,11 @@ def safe_div(num: Array, den: Array) -> Array:
 
 
 @functools.cache
-def compiled(kernel: Callable) -> Callable:
-    """``jax.jit(kernel)``, one per kernel: a public function validates its arguments in
-    Python and then calls this, so that an eager call runs one compiled program (one
-    compile per shape and dtype, then one dispatch) instead of dispatching, and on a new
-    shape compiling, each of its primitives separately; inside an outer ``jit`` it is
-    inlined."""
-    return jax.jit(kernel)
+def compiled(kernel: Callable, static: tuple[str, ...] = ()) -> Callable:
+    """``jax.jit(kernel, static_argnames=static)``, one per kernel: a public function
+    validates its arguments in Python and then calls this, so that an eager call runs one
+    compiled program (one compile per shape, dtype and static options, then one
+    dispatch) instead of dispatching, and on a new shape compiling, each of its
+    primitives separately; inside an outer ``jit`` it is inlined. ``static``: the keyword
+    arguments that choose the computation (flags, axis sequences); pass them by name."""
+    return jax.jit(kernel, static_argnames=static)

@@ -19,6 +19,7 @@ from rotjax._arrays import (
     broadcast_batch,
     check_last,
     check_matrix,
+    compiled,
     is_concrete,
     promote,
     safe_atan2,
@@ -94,7 +95,10 @@ def as_matrix(q: ArrayLike) -> Array:
     ``as_matrix(q) @ v == rotate(q, v)``. A non-unit ``q`` is treated as ``q / |q|`` (the
     zero quaternion as the identity).
     """
-    q = check_last(q, 4, "q")
+    return compiled(_as_matrix)(check_last(q, 4, "q"))
+
+
+def _as_matrix(q: Array) -> Array:
     return stack_matrix(_matrix_entries(q)).astype(q.dtype)
 
 
@@ -154,7 +158,10 @@ def from_matrix(m: ArrayLike) -> Array:
     Gram–Schmidt); any finite matrix, even 0 (which gives the identity), gives a finite
     result.
     """
-    m = check_matrix(m, "m")
+    return compiled(_from_matrix_kernel)(check_matrix(m, "m"))
+
+
+def _from_matrix_kernel(m: Array) -> Array:
     return _from_matrix(m).astype(m.dtype)
 
 
@@ -170,7 +177,10 @@ def as_rotvec(q: ArrayLike, degrees: bool = False) -> Array:
     ``w ≥ 0``, ``r = 2·atan2(s, w)/s · vec q`` with ``s = |vec q|``; near the identity the
     factor is the series ``2 asin(s)/s = 2 + s²/3 + 3s⁴/20 + 5s⁶/56``.
     """
-    q = check_last(q, 4, "q")
+    return compiled(_as_rotvec, ("degrees",))(check_last(q, 4, "q"), degrees=bool(degrees))
+
+
+def _as_rotvec(q: Array, degrees: bool) -> Array:
     r = _log(q).astype(q.dtype)
     return r * _DEG if degrees else r
 
@@ -179,7 +189,10 @@ def from_rotvec(r: ArrayLike, degrees: bool = False) -> Array:
     """Unit quaternions ``(cos(θ/2), sin(θ/2)/θ · r)`` of rotation vectors ``(..., 3)`` of
     any length (the exponential map; ``w`` is negative for θ > π); ``degrees=True``: the
     length in degrees, as scipy's flag."""
-    r = check_last(r, 3, "r")
+    return compiled(_from_rotvec, ("degrees",))(check_last(r, 3, "r"), degrees=bool(degrees))
+
+
+def _from_rotvec(r: Array, degrees: bool) -> Array:
     if degrees:
         r = r / _DEG
     return _exp(r).astype(r.dtype)
@@ -201,7 +214,10 @@ def as_axis_angle(q: ArrayLike) -> tuple[Array, Array]:
     ``2·tiny^(1/3)`` (7e-13 rad in float32, 1e-102 in float64), where the second
     derivatives of the axis would overflow.
     """
-    q = check_last(q, 4, "q")
+    return compiled(_as_axis_angle)(check_last(q, 4, "q"))
+
+
+def _as_axis_angle(q: Array) -> tuple[Array, Array]:
     q = _normalize(q)
     q = q * _hemisphere_sign(q)[..., None]
     w, x, y, z = split4(q)
@@ -247,7 +263,10 @@ def from_axis_angle(axis: ArrayLike, angle: ArrayLike) -> Array:
     axis = check_last(axis, 3, "axis")
     angle = as_float_array(angle, "angle")
     broadcast_batch(("axis", axis.shape[:-1]), ("angle", angle.shape))
-    axis, angle = promote(axis, angle)
+    return compiled(_from_axis_angle)(*promote(axis, angle))
+
+
+def _from_axis_angle(axis: Array, angle: Array) -> Array:
     n = _unit3_or(axis, jnp.asarray([1.0, 0.0, 0.0], axis.dtype))
     half = 0.5 * angle
     s = jnp.sin(half)
@@ -309,6 +328,12 @@ def from_euler(seq: str, angles: ArrayLike, degrees: bool = False) -> Array:
         raise _swapped("angles", "an array of shape (..., 3)", angles, "from_euler(seq, angles)")
     axes, extrinsic = _parse_seq(seq, "from_euler(seq, angles)")
     angles = check_last(angles, 3, "angles", "one angle per axis of seq")
+    return compiled(_from_euler, ("axes", "extrinsic", "degrees"))(
+        angles, axes=tuple(axes), extrinsic=extrinsic, degrees=bool(degrees))
+
+
+def _from_euler(angles: Array, axes: tuple[int, ...], extrinsic: bool, degrees: bool
+                ) -> Array:
     if degrees:
         angles = angles / _DEG
     qs = [_elementary(ax, angles[..., i]) for i, ax in enumerate(axes)]
@@ -340,7 +365,12 @@ def as_euler(q: ArrayLike, seq: str, degrees: bool = False) -> Array:
         raise _swapped("q", "quaternions of shape (..., 4)", q, "as_euler(q, seq)")
     axes, extrinsic = _parse_seq(seq, "as_euler(q, seq)")
     q = check_last(q, 4, "q")
-    out = _euler(q, axes, extrinsic)
+    return compiled(_as_euler, ("axes", "extrinsic", "degrees"))(
+        q, axes=tuple(axes), extrinsic=extrinsic, degrees=bool(degrees))
+
+
+def _as_euler(q: Array, axes: tuple[int, ...], extrinsic: bool, degrees: bool) -> Array:
+    out = _euler(q, list(axes), extrinsic)
     return out * _DEG if degrees else out
 
 
@@ -516,7 +546,10 @@ def as_davenport(q: ArrayLike, axes: ArrayLike, order: str, degrees: bool = Fals
 def as_6d(q: ArrayLike) -> Array:
     """The continuous 6D representation (Zhou et al., CVPR 2019) ``(..., 6)``: the first
     column of ``as_matrix(q)``, then the second."""
-    q = check_last(q, 4, "q")
+    return compiled(_as_6d)(check_last(q, 4, "q"))
+
+
+def _as_6d(q: Array) -> Array:
     (m00, m01, _), (m10, m11, _), (m20, m21, _) = _matrix_entries(q)
     return stack(m00, m10, m20, m01, m11, m21).astype(q.dtype)
 
@@ -529,7 +562,10 @@ def from_6d(x: ArrayLike) -> Array:
     ``a1 = 0`` uses ``b1 = (1, 0, 0)``, and ``a2 ∥ b1`` uses a fixed vector perpendicular
     to ``b1``.
     """
-    x = check_last(x, 6, "x")
+    return compiled(_from_6d_kernel)(check_last(x, 6, "x"))
+
+
+def _from_6d_kernel(x: Array) -> Array:
     return _from_6d(x).astype(x.dtype)
 
 
@@ -655,8 +691,11 @@ def from_9d(m: ArrayLike) -> Array:
     σ₃`` with ``det m < 0``) the value is LAPACK's choice and the derivative is zero. The
     zero matrix gives the identity.
     """
-    m = check_matrix(m, "m")
-    return from_matrix(_special_orthogonal(m))
+    return compiled(_from_9d)(check_matrix(m, "m"))
+
+
+def _from_9d(m: Array) -> Array:
+    return _from_matrix(_special_orthogonal(m)).astype(m.dtype)
 
 
 # -------------------------------------------------------------------------------- 10D
@@ -708,7 +747,11 @@ def as_10d(q: ArrayLike) -> Array:
     """A 10D representation ``a (..., 10)`` of rotations ``q (..., 4)``: the upper triangle,
     row by row, of ``A = I − q̂ q̂ᵀ``, whose smallest eigenvalue (0, the others 1) has the
     eigenvector ``±q̂`` (``q̂ = q/|q|``), so that ``from_10d(as_10d(q))`` is ``q``'s rotation."""
-    q = _normalize(check_last(q, 4, "q"))
+    return compiled(_as_10d)(check_last(q, 4, "q"))
+
+
+def _as_10d(q: Array) -> Array:
+    q = _normalize(q)
     a = jnp.eye(4, dtype=q.dtype) - q[..., :, None] * q[..., None, :]
     return jnp.stack([a[..., i, j] for i, j in _TRIU4], -1)
 
@@ -727,6 +770,10 @@ def from_10d(a: ArrayLike) -> Array:
     one) the value is LAPACK's choice and the derivative is zero.
     """
     a = check_last(as_float_array(a, "a"), 10, "a", "the upper triangle of a symmetric 4×4")
+    return compiled(_from_10d)(a)
+
+
+def _from_10d(a: Array) -> Array:
     return _smallest_eigenvector(_symmetric4(a))
 
 
@@ -744,7 +791,10 @@ def as_mrp(q: ArrayLike) -> Array:
     Junkins, "Analytical mechanics of space systems", §3.8. Derivatives are finite
     everywhere (the denominator is at least 1).
     """
-    q = check_last(q, 4, "q")
+    return compiled(_as_mrp)(check_last(q, 4, "q"))
+
+
+def _as_mrp(q: Array) -> Array:
     w, x, y, z = split4(_normalize(q))
     s = jnp.where(w < 0, -1.0, 1.0).astype(q.dtype)
     f = s / (1.0 + s * w)
@@ -759,6 +809,10 @@ def from_mrp(p: ArrayLike) -> Array:
     so that huge ``p`` stays finite (``|p| → ∞`` is the identity, ``−1``).
     """
     p = check_last(as_float_array(p, "p"), 3, "p", "MRPs p_x, p_y, p_z")
+    return compiled(_from_mrp)(p)
+
+
+def _from_mrp(p: Array) -> Array:
     x, y, z = split3(p)
     t = x * x + y * y + z * z
     big = t > 1.0
@@ -776,14 +830,20 @@ def from_mrp(p: ArrayLike) -> Array:
 
 def as_xyzw(q: ArrayLike) -> Array:
     """Scalar-last ``(x, y, z, w)`` for scipy, roma and jax.scipy. Shape ``(..., 4)``."""
-    q = check_last(q, 4, "q")
+    return compiled(_as_xyzw)(check_last(q, 4, "q"))
+
+
+def _as_xyzw(q: Array) -> Array:
     w, x, y, z = split4(q)
     return stack(x, y, z, w)
 
 
 def from_xyzw(q: ArrayLike) -> Array:
     """Scalar-first ``(w, x, y, z)`` from scalar-last ``(x, y, z, w)``."""
-    q = check_last(q, 4, "q")
+    return compiled(_from_xyzw)(check_last(q, 4, "q"))
+
+
+def _from_xyzw(q: Array) -> Array:
     x, y, z, w = split4(q)
     return stack(w, x, y, z)
 
