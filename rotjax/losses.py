@@ -27,7 +27,7 @@ cone; what Gauss–Newton and averaging methods assume) and saturates at ``8`` f
 
 from __future__ import annotations
 
-from rotjax._arrays import Array, ArrayLike, check_pair
+from rotjax._arrays import Array, ArrayLike, check_pair, compiled
 from rotjax._dtypes import accept_sixteen_bit
 from rotjax._quat import _dot, _normalize
 from rotjax.quaternion import distance
@@ -48,7 +48,10 @@ def chordal_loss(p: ArrayLike, q: ArrayLike) -> Array:
     (``p̂ = p/|p|``; a zero quaternion reads as the identity, as in
     :func:`rotjax.normalize`). Smooth everywhere, zero gradient at ``θ = 0`` and ``π``
     (module docstring)."""
-    p, q = check_pair(p, q, "p", "q", 4, 4)
+    return compiled(_chordal)(*check_pair(p, q, "p", "q", 4, 4))
+
+
+def _chordal(p: Array, q: Array) -> Array:
     c = _dot(_normalize(p), _normalize(q))
     return 8.0 * (1.0 - c * c)
 

@@ -18,6 +18,7 @@ from rotjax._arrays import (
     broadcast_batch,
     broadcast_pair,
     check_last,
+    compiled,
 )
 from rotjax._dtypes import accept_sixteen_bit
 from rotjax._neighbors import _align, _expmap_neighbors, _expmap_unwrap, _unflip
@@ -58,7 +59,7 @@ def align(q: ArrayLike, ref: ArrayLike) -> Array:
     q = check_last(q, 4, "q")
     ref = check_last(ref, 4, "ref")
     broadcast_batch(("q", q.shape[:-1]), ("ref", ref.shape[:-1]))
-    return _align(q, ref)
+    return compiled(_align)(q, ref)
 
 
 def unflip(qs: ArrayLike, axis: int = -2) -> Array:
@@ -75,8 +76,7 @@ def unflip(qs: ArrayLike, axis: int = -2) -> Array:
     """
     qs = check_last(qs, 4, "qs")
     ax = _sequence_axis(axis, qs, "qs", 4)
-    moved = jnp.moveaxis(qs, ax, -2)
-    return jnp.moveaxis(_unflip(moved), -2, ax)
+    return compiled(_unflip_along, ("ax",))(qs, ax=ax)
 
 
 # -------------------------------------------------------------------- rotation vectors
@@ -116,7 +116,7 @@ def expmap_neighbors(r0: ArrayLike, r1: ArrayLike) -> tuple[Array, Array]:
     double where.
     """
     r0, r1 = broadcast_pair(r0, r1, 3, "r0", "r1")
-    return _expmap_neighbors(r0, r1)
+    return compiled(_expmap_neighbors)(r0, r1)
 
 
 def expmap_unwrap(rs: ArrayLike, axis: int = -2) -> Array:
@@ -142,8 +142,15 @@ def expmap_unwrap(rs: ArrayLike, axis: int = -2) -> Array:
     """
     rs = check_last(rs, 3, "rs")
     ax = _sequence_axis(axis, rs, "rs", 3)
-    moved = jnp.moveaxis(rs, ax, 0)
-    return jnp.moveaxis(_expmap_unwrap(moved), 0, ax)
+    return compiled(_expmap_unwrap_along, ("ax",))(rs, ax=ax)
+
+
+def _unflip_along(qs: Array, ax: int) -> Array:
+    return jnp.moveaxis(_unflip(jnp.moveaxis(qs, ax, -2)), -2, ax)
+
+
+def _expmap_unwrap_along(rs: Array, ax: int) -> Array:
+    return jnp.moveaxis(_expmap_unwrap(jnp.moveaxis(rs, ax, 0)), 0, ax)
 
 
 # bfloat16 and float16 compute in float32 (rotjax._dtypes)

@@ -77,7 +77,10 @@ def inverse(q: ArrayLike) -> Array:
     Shape ``(..., 4)``. The zero quaternion has no inverse; it maps to zero (finite, with
     zero derivatives) rather than NaN.
     """
-    q = check_last(q, 4, "q", unit=False)
+    return compiled(_inverse)(check_last(q, 4, "q", unit=False))
+
+
+def _inverse(q: Array) -> Array:
     n2 = _norm2(q)
     zero = n2 == 0
     inv = jnp.where(zero, 0.0, 1.0 / jnp.where(zero, 1.0, n2))
@@ -95,7 +98,10 @@ def normalize(q: ArrayLike) -> Array:
 def canonicalize(q: ArrayLike) -> Array:
     """The representative of ``±q`` with ``w > 0``; for ``w = 0``, the first non-zero of
     ``x, y, z`` is positive (scipy's tie rule). Shape ``(..., 4)``."""
-    q = check_last(q, 4, "q")
+    return compiled(_canonicalize)(check_last(q, 4, "q"))
+
+
+def _canonicalize(q: Array) -> Array:
     return q * _hemisphere_sign(q)[..., None]
 
 
@@ -174,6 +180,10 @@ def power(q: ArrayLike, s: ArrayLike) -> Array:
     q = check_last(q, 4, "q")
     s = as_float_array(s, "s")
     broadcast_batch(("q", q.shape[:-1]), ("s", s.shape))
+    return compiled(_power)(q, s)
+
+
+def _power(q: Array, s: Array) -> Array:
     return _exp(_log(q) * s.astype(q.dtype)[..., None]).astype(q.dtype)
 
 

@@ -27,6 +27,7 @@ from rotjax._arrays import (
     ArrayLike,
     check_last,
     check_matrix,
+    compiled,
     split3,
     stack,
     stack_matrix,
@@ -46,7 +47,10 @@ __all__ = [
 
 def hat(v: ArrayLike) -> Array:
     """The skew-symmetric matrix ``(..., 3, 3)`` with ``hat(v) @ u == cross(v, u)``."""
-    v = check_last(v, 3, "v")
+    return compiled(_hat)(check_last(v, 3, "v"))
+
+
+def _hat(v: Array) -> Array:
     x, y, z = split3(v)
     zero = jnp.zeros_like(x)
     return stack_matrix(((zero, -z, y), (z, zero, -x), (-y, x, zero)))
@@ -55,7 +59,10 @@ def hat(v: ArrayLike) -> Array:
 def vee(m: ArrayLike) -> Array:
     """The inverse of :func:`hat`: ``(m21, m02, m10)`` of ``(..., 3, 3)``; for a matrix
     that is not skew-symmetric, the vector of its skew part ``(m − mᵀ)/2``."""
-    m = check_matrix(m, "m")
+    return compiled(_vee)(check_matrix(m, "m"))
+
+
+def _vee(m: Array) -> Array:
     return stack(
         0.5 * (m[..., 2, 1] - m[..., 1, 2]),
         0.5 * (m[..., 0, 2] - m[..., 2, 0]),
@@ -63,24 +70,27 @@ def vee(m: ArrayLike) -> Array:
     )
 
 
+_JACOBIAN_FLAGS = ("inverse", "sign")
+
+
 def left_jacobian(r: ArrayLike) -> Array:
     """``J_l(r)`` ``(..., 3, 3)``: ``exp(r + δ) ≈ exp(J_l(r) δ) ⊗ exp(r)``."""
-    return _jacobian(check_last(r, 3, "r"), inverse=False, sign=1.0)
+    return compiled(_jacobian, _JACOBIAN_FLAGS)(check_last(r, 3, "r"), inverse=False, sign=1.0)
 
 
 def right_jacobian(r: ArrayLike) -> Array:
     """``J_r(r) = J_l(−r)`` ``(..., 3, 3)``: ``exp(r + δ) ≈ exp(r) ⊗ exp(J_r(r) δ)``."""
-    return _jacobian(check_last(r, 3, "r"), inverse=False, sign=-1.0)
+    return compiled(_jacobian, _JACOBIAN_FLAGS)(check_last(r, 3, "r"), inverse=False, sign=-1.0)
 
 
 def left_jacobian_inverse(r: ArrayLike) -> Array:
     """``J_l(r)⁻¹`` ``(..., 3, 3)``; exact for θ < 2π (see the module docstring)."""
-    return _jacobian(check_last(r, 3, "r"), inverse=True, sign=1.0)
+    return compiled(_jacobian, _JACOBIAN_FLAGS)(check_last(r, 3, "r"), inverse=True, sign=1.0)
 
 
 def right_jacobian_inverse(r: ArrayLike) -> Array:
     """``J_r(r)⁻¹ = J_l(−r)⁻¹`` ``(..., 3, 3)``; exact for θ < 2π."""
-    return _jacobian(check_last(r, 3, "r"), inverse=True, sign=-1.0)
+    return compiled(_jacobian, _JACOBIAN_FLAGS)(check_last(r, 3, "r"), inverse=True, sign=-1.0)
 
 
 # bfloat16 and float16 compute in float32 (rotjax._dtypes)
