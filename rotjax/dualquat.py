@@ -76,6 +76,7 @@ from rotjax._arrays import (
     broadcast_batch,
     check_finite,
     check_last,
+    compiled,
     cross3,
     promote,
     safe_div,
@@ -209,7 +210,7 @@ def from_rigid(q: ArrayLike, t: ArrayLike) -> Array:
     t = _check_vec(t, 3, "t", "a translation")
     broadcast_batch(("q", q.shape[:-1]), ("t", t.shape[:-1]))
     q, t = promote(q, t)
-    return _from_rigid(q, t)
+    return compiled(_from_rigid)(q, t)
 
 
 def as_rigid(dq: ArrayLike) -> tuple[Array, Array]:
@@ -222,8 +223,7 @@ def as_rigid(dq: ArrayLike) -> tuple[Array, Array]:
     identity rotation and ``t = 0``. ``q`` keeps the sign of ``r`` (it is not
     canonicalized).
     """
-    dq = _check_dq(dq, "dq")
-    return _rigid(dq)
+    return compiled(_rigid)(_check_dq(dq, "dq"))
 
 
 def from_matrix(m: ArrayLike) -> Array:
@@ -242,8 +242,11 @@ def from_matrix(m: ArrayLike) -> Array:
             f"got shape {m.shape}"
         )
     check_finite(m, "m")
-    q = conversions.from_matrix(m[..., :3, :3])
-    return _from_rigid(q, m[..., :3, 3])
+    return compiled(_from_matrix_dq)(m)
+
+
+def _from_matrix_dq(m: Array) -> Array:
+    return _from_rigid(conversions.from_matrix(m[..., :3, :3]), m[..., :3, 3])
 
 
 def as_matrix(dq: ArrayLike) -> Array:
@@ -252,7 +255,10 @@ def as_matrix(dq: ArrayLike) -> Array:
     ``R = rotjax.as_matrix(q)`` and ``t``, with ``(q, t) = as_rigid(dq)`` (non-unit ``dq``
     is read as in :func:`as_rigid`). So ``as_matrix(dq) @ [x, 1] == [transform(dq, x), 1]``.
     """
-    dq = _check_dq(dq, "dq")
+    return compiled(_as_matrix_dq)(_check_dq(dq, "dq"))
+
+
+def _as_matrix_dq(dq: Array) -> Array:
     u, t = _rigid(dq)
     rot = conversions.as_matrix(u)
     top = jnp.concatenate([rot, t[..., :, None]], axis=-1)
@@ -276,7 +282,7 @@ def multiply(a: ArrayLike, b: ArrayLike) -> Array:
     b = _check_dq(b, "b")
     broadcast_batch(("a", a.shape[:-1]), ("b", b.shape[:-1]))
     a, b = promote(a, b)
-    return _mul_dq(a, b)
+    return compiled(_mul_dq)(a, b)
 
 
 def conjugate(dq: ArrayLike) -> Array:
@@ -286,7 +292,7 @@ def conjugate(dq: ArrayLike) -> Array:
     conjugations of dual quaternions, this is the one with ``q̂ ⊗ q̂* = |r|² + ε 2 (r·d)``.
     The other two also negate ``ε`` (``r − ε d`` and ``r* − ε d*``).
     """
-    return _conj_dq(_check_dq(dq, "dq"))
+    return compiled(_conj_dq)(_check_dq(dq, "dq"))
 
 
 def inverse(dq: ArrayLike) -> Array:
@@ -298,7 +304,7 @@ def inverse(dq: ArrayLike) -> Array:
     inverse of ``dq``'s. A zero real part (not invertible) maps to zeros, which is finite,
     not NaN. Shape ``(..., 8)``.
     """
-    return _inverse_dq(_check_dq(dq, "dq"))
+    return compiled(_inverse_dq)(_check_dq(dq, "dq"))
 
 
 def normalize(dq: ArrayLike) -> Array:
@@ -322,7 +328,7 @@ def normalize(dq: ArrayLike) -> Array:
     real part gives the identity, finite with zero derivatives, as
     :func:`rotjax.normalize` does.
     """
-    return _normalize_dq(_check_dq(dq, "dq"))
+    return compiled(_normalize_dq)(_check_dq(dq, "dq"))
 
 
 def transform(dq: ArrayLike, points: ArrayLike) -> Array:
@@ -336,6 +342,10 @@ def transform(dq: ArrayLike, points: ArrayLike) -> Array:
     points = _check_vec(points, 3, "points", "points x, y, z")
     broadcast_batch(("dq", dq.shape[:-1]), ("points", points.shape[:-1]))
     dq, points = promote(dq, points)
+    return compiled(_transform)(dq, points)
+
+
+def _transform(dq: Array, points: Array) -> Array:
     u, t = _rigid(dq)
     return _rotate(u, points) + t
 

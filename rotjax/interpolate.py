@@ -57,6 +57,7 @@ from rotjax._arrays import (
     as_float_array,
     broadcast_batch,
     check_last,
+    compiled,
     promote,
     safe_sqrt,
     split3,
@@ -384,7 +385,11 @@ def log_lerp(q0: ArrayLike, q1: ArrayLike, t: ArrayLike, neighborhood: str = "sh
             f"neighborhood: expected one of {', '.join(map(repr, NEIGHBORHOODS))}, "
             f"got {neighborhood!r}"
         )
-    q0, q1, t = _prepare(q0, q1, t)
+    return compiled(_log_lerp, ("neighborhood",))(*_prepare(q0, q1, t),
+                                                 neighborhood=neighborhood)
+
+
+def _log_lerp(q0: Array, q1: Array, t: Array, neighborhood: str) -> Array:
     r0, r1 = _log(q0), _log(q1)
     if neighborhood == "shortest":
         r0, r1 = expmap_neighbors(r0, r1)
@@ -410,7 +415,10 @@ def mrp_lerp(q0: ArrayLike, q1: ArrayLike, t: ArrayLike) -> Array:
     ``q0`` and ``t = 1`` ``q1`` as rotations, with the signs that ``from_mrp`` gives
     (``w ≥ 0`` at ``t = 0``).
     """
-    q0, q1, t = _prepare(q0, q1, t)
+    return compiled(_mrp_lerp)(*_prepare(q0, q1, t))
+
+
+def _mrp_lerp(q0: Array, q1: Array, t: Array) -> Array:
     p0, a = as_mrp(q0), as_mrp(q1)
     (px, py, pz), (ax, ay, az) = split3(p0), split3(a)
     aa = ax * ax + ay * ay + az * az
