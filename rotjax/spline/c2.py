@@ -181,17 +181,27 @@ def _problem(delta, h, ends, boundary):
     # constant for derivatives, whose |Δ| would otherwise be NaN at Δ = 0.
     scale = jax.lax.stop_gradient(_scale(delta, h, ends))
     args = (delta, h, ends, boundary, _geometry(delta), scale)
+    bandwidth, unfold = _layout(delta.shape[0], boundary)
     if boundary == "periodic":
-        order = _fold(delta.shape[0])
-        w0 = slopes(h, delta, "periodic")[:-1][order]
-
-        def unfold(y):
-            y = jnp.zeros_like(y).at[order].set(y)
-            return jnp.concatenate([y, y[:1]], axis=0)
-
-        return _scaled(_periodic_residual), args, BlockBanded(bandwidth=2), w0, unfold
+        w0 = slopes(h, delta, "periodic")[:-1][_fold(delta.shape[0])]
+        return _scaled(_periodic_residual), args, BlockBanded(bandwidth=bandwidth), w0, unfold
     w0 = slopes(h, delta, boundary, ends[0], ends[1])
-    return _scaled(_residual), args, BlockBanded(bandwidth=1), w0, lambda y: y
+    return _scaled(_residual), args, BlockBanded(bandwidth=bandwidth), w0, unfold
+
+
+def _layout(segments: int, boundary: str):
+    """``(half-bandwidth, unfold)`` of the equations of a track of ``segments`` segments:
+    unfold maps the unknowns in the problem's order to the rates ``(K, 3)`` (the periodic
+    problem is solved in the folded order, without the repeated last knot)."""
+    if boundary != "periodic":
+        return 1, lambda y: y
+    order = _fold(segments)
+
+    def unfold(y):
+        y = jnp.zeros_like(y).at[order].set(y)
+        return jnp.concatenate([y, y[:1]], axis=0)
+
+    return 2, unfold
 
 
 def _scaled(fn):
@@ -226,13 +236,12 @@ def _search(delta, h, ends, boundary, rtol, atol, max_steps, stages=STAGES):
     return jax.lax.fori_loop(0, len(stages), stage, (ratios[0] * w0, jnp.asarray(False)))
 
 
-def _newton(y, delta, h, ends, boundary, rtol, atol, max_steps):
+def _newton_root(y, delta, h, ends, boundary, rtol, atol, max_steps):
     """Newton (``optimistix.root_find``) from ``y`` (None: the Euclidean start) on inputs
-    held constant, then the root's derivatives with respect to ``Δ``, ``h`` and the end
-    rates attached by :func:`_implicit`, whatever the start. Returns ``(w (K, 3), ok,
-    residual, steps)``, the residual unscaled (an angular acceleration)."""
+    held constant: ``(root (in the problem's order), ok, residual, steps)``, the residual
+    unscaled (an angular acceleration); no derivatives (:func:`_attach` gives them)."""
     stop = jax.lax.stop_gradient
-    fn, args, linear, w0, unfold = _problem(stop(delta), stop(h), stop(ends), boundary)
+    fn, args, linear, w0, _ = _problem(stop(delta), stop(h), stop(ends), boundary)
     y = w0 if y is None else stop(y)
     solver = optx.Newton(rtol=rtol, atol=atol, linear_solver=linear)
     sol = optx.root_find(fn, solver, y, args, max_steps=max_steps, throw=False)
@@ -240,8 +249,21 @@ def _newton(y, delta, h, ends, boundary, rtol, atol, max_steps):
     y = jnp.where(finite, sol.value, y)
     res = jnp.max(jnp.abs(fn(y, args))) * args[5]
     ok = finite & (sol.result == optx.RESULTS.successful) & jnp.isfinite(res)
-    y = _implicit((boundary, linear.bandwidth), y, delta, h, ends)
-    return unfold(y), ok, res, sol.stats["num_steps"]
+    return y, ok, res, sol.stats["num_steps"]
+
+
+def _attach(y, delta, h, ends, boundary):
+    """The rates ``w (K, 3)`` of a root ``y`` (the problem's order), with its derivatives
+    with respect to ``Δ``, ``h`` and the end rates attached by :func:`_implicit`, whatever
+    solver found it."""
+    bandwidth, unfold = _layout(delta.shape[0], boundary)
+    return unfold(_implicit((boundary, bandwidth), y, delta, h, ends))
+
+
+def _newton(y, delta, h, ends, boundary, rtol, atol, max_steps):
+    """:func:`_newton_root`, then :func:`_attach`: ``(w (K, 3), ok, residual, steps)``."""
+    y, ok, res, steps = _newton_root(y, delta, h, ends, boundary, rtol, atol, max_steps)
+    return _attach(y, delta, h, ends, boundary), ok, res, steps
 
 
 def _equations(y, delta, h, ends, boundary):
@@ -311,18 +333,48 @@ def _fallback(delta, h, ends, boundary, max_steps):
     return jax.vmap(one)(delta, ends)
 
 
+def _robust_traced(delta, h, ends, boundary, max_steps):
+    """Plain Newton for every track ``delta (B, K−1, 3)``, the continuation search (and
+    a Newton polish) for the whole batch under a ``lax.cond`` when some track failed,
+    merged per track, and the implicit derivatives attached once, to whichever root each
+    track kept: the robust build inside a trace (``jit``, ``grad``), where the failing
+    tracks are not known. Attaching them after the choice, rather than in each branch,
+    compiles one implicit derivative instead of two."""
+    rtol, atol = _tolerances(delta.dtype)
+    stop = jax.lax.stop_gradient
+    d0, h0, e0 = stop(delta), stop(h), stop(ends)
+    y, ok, res = jax.vmap(
+        lambda d, e: _newton_root(None, d, h0, e, boundary, rtol, atol, max_steps)[:3]
+    )(d0, e0)
+
+    def fix(_):
+        def one(d, e):
+            start, _ = _search(d, h0, e, boundary, rtol, atol, max_steps, STAGES)
+            return _newton_root(start, d, h0, e, boundary, rtol, atol, max_steps)[:3]
+
+        again = jax.vmap(one)(d0, e0)
+        return tuple(jnp.where(ok.reshape((-1,) + (1,) * (a.ndim - 1)), a, b)
+                     for a, b in zip((y, ok, res), again, strict=True))
+
+    y, ok, res = jax.lax.cond(jnp.all(ok), lambda _: (y, ok, res), fix, None)
+    w = jax.vmap(lambda y, d, e: _attach(y, d, h, e, boundary))(y, delta, ends)
+    return w, ok, res
+
+
 @solver_jit
-def _build(times, keys, ends, boundary, max_steps):
+def _build(times, keys, ends, boundary, max_steps, traced_robust=False):
     """Everything of a spline but the fallback, in one compilation per shape, dtype and
     options (separate small compiles cost about a third more): the keys unflipped, the
     increments ``Δ_i = log(q_i* ⊗ q_{i+1})``, ``h``, plain Newton's ``(w, ok, residual)``
-    for every track, and the coefficients of ``w``."""
+    for every track, and the coefficients of ``w``. ``traced_robust``: the fallback
+    included (:func:`_robust_traced`), for a robust build inside a trace."""
     keys = _unflip(keys)
     delta = _log(_mul(_conj(keys[..., :-1, :]), keys[..., 1:, :]))
     h = jnp.diff(times)
     batch, k = keys.shape[:-2], keys.shape[-2]
     # per device on its own tracks when the keys are sharded (:mod:`rotjax._sharding`)
-    w, ok, res = map_tracks(lambda d, e, h: _solve(d, h, e, boundary, max_steps),
+    solve = _robust_traced if traced_robust else _solve
+    w, ok, res = map_tracks(lambda d, e, h: solve(d, h, e, boundary, max_steps),
                             (delta.reshape((-1, k - 1, 3)), ends.reshape((-1, 2, 3))), (h,), 1)
     w = w.reshape(batch + (k, 3))
     return keys, delta, h, (w, ok, res), _coefficients(w, delta, h)
@@ -411,7 +463,11 @@ class C2Spline(AbstractSpline):
         batch = keys.shape[:-2]
         k = keys.shape[-2]
         ends = check_end_velocities(end_velocities, boundary, batch, keys.dtype)
-        keys, delta, h, (w, ok, res), coeffs = _build(times, keys, ends, boundary, max_steps)
+        # Inside a trace the failing tracks are not known: a robust build then compiles
+        # the fallback into the same program (:func:`_robust_traced`).
+        traced = robust and not is_concrete(times, keys, ends)
+        keys, delta, h, (w, ok, res), coeffs = _build(times, keys, ends, boundary, max_steps,
+                                                      traced)
         if boundary == "periodic" and is_concrete(keys):
             gap = float(jnp.max(_distance(keys[..., 0, :], keys[..., -1, :])))
             if gap > 1e3 * float(jnp.finfo(keys.dtype).eps) ** 0.5:
@@ -419,7 +475,7 @@ class C2Spline(AbstractSpline):
                     "keys: boundary='periodic' expects the last key to be the first key's "
                     f"rotation, got a rotation angle of {gap:.3g} rad between them"
                 )
-        if robust:
+        if robust and not traced:
             # the continuation fallback for the tracks that failed, compiled only then
             # (:func:`~rotjax.spline._base.fallback_where_failed`)
             flat = (w.reshape((-1, k, 3)), ok, res)
