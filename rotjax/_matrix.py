@@ -18,9 +18,11 @@ on nested lists of entries (:func:`_entries`, :func:`_assemble`).
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 from rotjax._arrays import Array
+from rotjax._quat import _hemisphere_sign
 
 
 def _entries(m: Array, lead: bool = False) -> list[list[Array]]:
@@ -182,3 +184,34 @@ def _max_imag_eig3(m: Array, lead: bool = False) -> Array:
     sd = jnp.sqrt(jnp.where(pos, d, 0.0))
     u, v = jnp.cbrt(-q / 2.0 + sd), jnp.cbrt(-q / 2.0 - sd)
     return jnp.where(pos, (3.0**0.5 / 2.0) * jnp.abs(u - v), 0.0)
+
+
+@jax.custom_jvp
+def _smallest_eigenvector(m: Array) -> Array:
+    """The unit eigenvector ``q (..., 4)`` of the smallest eigenvalue of the symmetric
+    ``m (..., 4, 4)`` (``eigh``), in the ``w ≥ 0`` hemisphere (:func:`rotjax.canonicalize`)."""
+    _, v = jnp.linalg.eigh(m)
+    q = v[..., :, 0]
+    return q * _hemisphere_sign(q)[..., None]
+
+
+@_smallest_eigenvector.defjvp
+def _smallest_eigenvector_jvp(primals, tangents):
+    """``dq = −(A − λI)⁺ dA q``, the first-order perturbation of a simple eigenvector
+    (``λ = qᵀAq``; the pseudo-inverse on the complement of ``q``), solved as ``−M⁻¹ (I −
+    qqᵀ) dA q`` with ``M = A − λI + qqᵀ`` (regular when ``λ`` is simple), by cofactors.
+    Where ``λ`` is repeated (``M`` singular to working precision) the eigenvector is not
+    unique nor differentiable and the tangent is zero. No derivative of ``eigh`` is taken
+    (infinite at repeated eigenvalues), so higher derivatives stay finite."""
+    (m,), (dm,) = primals, tangents
+    q = _smallest_eigenvector(m)
+    mq = jnp.sum(m * q[..., None, :], -1)
+    lam = jnp.sum(q * mq, -1)
+    eye = jnp.eye(4, dtype=m.dtype)
+    qq = q[..., :, None] * q[..., None, :]
+    shifted = m - lam[..., None, None] * eye + qq
+    inv, _, good = _safe_inverse(shifted)
+    r = jnp.sum(dm * q[..., None, :], -1)  # dA q
+    r = r - q * jnp.sum(q * r, -1)[..., None]
+    dq = -jnp.sum(inv * r[..., None, :], -1)
+    return q, jnp.where(good[..., None], dq, 0.0)

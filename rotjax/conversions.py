@@ -33,7 +33,7 @@ from rotjax._arrays import (
 )
 from rotjax._dtypes import accept_sixteen_bit
 from rotjax._lie import _exp, _log
-from rotjax._matrix import _det_adjugate, _mm, _safe_inverse
+from rotjax._matrix import _det_adjugate, _mm, _safe_inverse, _smallest_eigenvector
 from rotjax._quat import _hemisphere_sign, _mul, _normalize, _tame
 from rotjax.so3 import hat, vee
 
@@ -710,37 +710,6 @@ def _symmetric4(a: Array) -> Array:
     idx = {ij: n for n, ij in enumerate(_TRIU4)}
     rows = [[c[idx[(min(i, j), max(i, j))]] for j in range(4)] for i in range(4)]
     return jnp.stack([jnp.stack(r, -1) for r in rows], -2)
-
-
-@jax.custom_jvp
-def _smallest_eigenvector(m: Array) -> Array:
-    """The unit eigenvector ``q (..., 4)`` of the smallest eigenvalue of the symmetric
-    ``m (..., 4, 4)`` (``eigh``), in the ``w ≥ 0`` hemisphere (:func:`rotjax.canonicalize`)."""
-    _, v = jnp.linalg.eigh(m)
-    q = v[..., :, 0]
-    return q * _hemisphere_sign(q)[..., None]
-
-
-@_smallest_eigenvector.defjvp
-def _smallest_eigenvector_jvp(primals, tangents):
-    """``dq = −(A − λI)⁺ dA q``, the first-order perturbation of a simple eigenvector
-    (``λ = qᵀAq``; the pseudo-inverse on the complement of ``q``), solved as ``−M⁻¹ (I −
-    qqᵀ) dA q`` with ``M = A − λI + qqᵀ`` (regular when ``λ`` is simple), by cofactors.
-    Where ``λ`` is repeated (``M`` singular to working precision) the eigenvector is not
-    unique nor differentiable and the tangent is zero. No derivative of ``eigh`` is taken
-    (infinite at repeated eigenvalues), so higher derivatives stay finite."""
-    (m,), (dm,) = primals, tangents
-    q = _smallest_eigenvector(m)
-    mq = jnp.sum(m * q[..., None, :], -1)
-    lam = jnp.sum(q * mq, -1)
-    eye = jnp.eye(4, dtype=m.dtype)
-    qq = q[..., :, None] * q[..., None, :]
-    shifted = m - lam[..., None, None] * eye + qq
-    inv, _, good = _safe_inverse(shifted)
-    r = jnp.sum(dm * q[..., None, :], -1)  # dA q
-    r = r - q * jnp.sum(q * r, -1)[..., None]
-    dq = -jnp.sum(inv * r[..., None, :], -1)
-    return q, jnp.where(good[..., None], dq, 0.0)
 
 
 def as_10d(q: ArrayLike) -> Array:

@@ -29,8 +29,8 @@ from rotjax._arrays import (
     safe_sqrt,
 )
 from rotjax._dtypes import accept_sixteen_bit
+from rotjax._matrix import _smallest_eigenvector
 from rotjax._quat import _normalize, _rotate
-from rotjax.conversions import _smallest_eigenvector
 
 __all__ = ["align_vectors"]
 
