@@ -56,6 +56,7 @@ symmetric, :class:`~rotjax._banded.SymmetricImplicitAdjoint`).
 
 from __future__ import annotations
 
+import inspect
 import operator as _operator
 
 import equinox as eqx
@@ -337,6 +338,21 @@ def _tolerances(dtype) -> tuple[float, float]:
     return (1e-9, 1e-9) if jnp.finfo(dtype).bits == 64 else (1e-5, 1e-5)
 
 
+def _inner_options(cls: type, options: dict) -> dict:
+    """The options of the splines built inside the fit: the user's, and ``robust=False``
+    for a class with that option (``C2Spline``) unless given. The keys of a fit move by
+    small steps from keys read off the data, where plain Newton converges, and inside the
+    fit's compiled program the fallback cannot be compiled on demand: it would sit in
+    every residual evaluation, Jacobian product and transpose (a two-track fit of the
+    test's curve compiled in 98 s with it, 66 s without, one run each). A track whose
+    inner solve fails is flagged not converged; the returned spline is built with the
+    options as given (so with its fallback, run only where needed)."""
+    inner = dict(options)
+    if "robust" not in inner and "robust" in inspect.signature(cls.__init__).parameters:
+        inner["robust"] = False
+    return inner
+
+
 @solver_jit
 def _fit(problem: _Problem, samples, weights, rates, sigma, gyro_sigma, smoothing, max_steps):
     """Every track ``(N, …)`` fitted in one vmapped solve: ``(keys (N, K, 4), converged,
@@ -372,6 +388,8 @@ def _fit(problem: _Problem, samples, weights, rates, sigma, gyro_sigma, smoothin
         res = problem.orientation(spline, samples)
         r = problem.residuals(delta, args) / sigma
         ok = finite & (sol.result == optx.RESULTS.successful)
+        if hasattr(spline, "converged"):  # the spline's own solve (C2Spline's Newton)
+            ok = ok & spline.converged
         return keys, ok, sol.stats["num_steps"], res, jnp.sum(r * r)
 
     if samples.shape[0] == 1:  # one track: no vmap (its batching rules double the trace)
@@ -429,7 +447,10 @@ def fit_spline(
       ``CumulativeBSpline`` — whose keys are control points, the natural choice for
       smoothing; lay it out by segments with :meth:`CumulativeBSpline.times_for` — and
       ``C2Spline``); ``spline_options`` go to it (e.g. ``boundary=`` for ``C2Spline``),
-      shared by every track.
+      shared by every track. Inside the fit a ``C2Spline`` is solved without its
+      continuation fallback unless ``robust=`` is given (``_inner_options``: a third off
+      the compile), and a track whose spline solve fails there is flagged not converged;
+      the returned spline is built with the options as given.
     * ``knots (K,)``: strictly increasing, their span covering every sample (and gyro)
       time; the spline's ``times``.
     * ``samples (..., T, 4)``: one track per leading index, all fitted in one compiled,
@@ -531,7 +552,8 @@ def fit_spline(
         quad_times = (b[:-1, None] + h[:, None] * jnp.asarray(_GL_U, dtype)).reshape(-1)
         quad_weights = (h[:, None] * jnp.asarray(_GL_W, dtype)).reshape(-1)
     problem = _Problem(
-        kind=cls, options=dict(spline_options), knots=knots, sample_times=sample_times,
+        kind=cls, options=_inner_options(cls, spline_options), knots=knots,
+        sample_times=sample_times,
         gyro_times=None if gyro_times is None else gyro_times.astype(dtype),
         quad_times=quad_times, quad_weights=quad_weights, loss=loss)
     n = int(np.prod(batch))

@@ -47,16 +47,23 @@ def _error(spline, ts, q):
         rotjax.conjugate(spline(ts)), jnp.asarray(q, spline.times.dtype)))) ** 2, axis=-1))
 
 
-# C2Spline without its continuation fallback (half its compile): the keys of a fit are
-# close together, where plain Newton converges.
-OPTIONS = {S.C2Spline: {"robust": False}}
+def test_inner_splines_skip_the_fallback_unless_asked():
+    """Inside the fit a C2Spline is built without its continuation fallback (which would
+    otherwise be compiled into every residual evaluation), unless ``robust`` is given;
+    other classes get the options as given."""
+    from rotjax.fit import _inner_options
+
+    assert _inner_options(S.C2Spline, {}) == {"robust": False}
+    assert _inner_options(S.C2Spline, {"boundary": "clamped"}) == {
+        "boundary": "clamped", "robust": False}
+    assert _inner_options(S.C2Spline, {"robust": True}) == {"robust": True}
+    assert _inner_options(S.CatmullRom, {}) == {}
 
 
 @pytest.mark.parametrize("cls", S.SPLINES, ids=lambda c: c.__name__)
 def test_recovers_a_known_curve_from_noisy_samples(cls):
     ts, q, samples = _truth()
-    res = fit_spline(cls, _knots(cls), ts, samples.astype(np.float32), sigma=SIGMA,
-                     **OPTIONS.get(cls, {}))
+    res = fit_spline(cls, _knots(cls), ts, samples.astype(np.float32), sigma=SIGMA)
     assert isinstance(res.spline, cls)
     assert res.spline(ts).shape == (2, len(ts), 4)
     assert res.converged.shape == (2,) and bool(np.all(res.converged))
