@@ -6,8 +6,9 @@ after compile, measured with
 ``jax.jit(f).lower(*args)`` and ``.compile()``; for the entry points that are called
 eagerly and jit their own pieces (the spline constructors, the torque-minimal solve), the
 first call minus a second call of the same shape (the compile, as a user meets it), and
-the second call.
-Then the gradient of a geodesic loss through ``from_6d`` beside a hand-written
+the second call. Alexa's operators (:mod:`rotjax.affine`) on the seed's crowd, 1 500 affine
+4×4 transforms, eagerly and under ``jax.jit`` (where the program keeps both the block form
+and the dense one). Then the gradient of a geodesic loss through ``from_6d`` beside a hand-written
 Gram–Schmidt loss, and (``--audit``) the main job, ``rotjax audit``, in a fresh
 process. Targets (the house-and-debts issue): ``C2Spline`` ≤ 2 s, a torque-minimal solve
 ≤ 5 s per shape, the ``from_6d`` loss no slower than the hand-written one, the audit
@@ -19,7 +20,8 @@ those and LLVM at -O0 (``fast_cpu_compile(optimize_kernels=False)``, which ``rot
 audit`` and the test suite use), and prints compile and call times side by side.
 
 Run: ``python -m benchmarks.compile`` (about two minutes), ``--audit`` to add the main
-job, ``--xla`` for the comparison (three times as long).
+job, ``--xla`` for the comparison (three times as long), ``--only GROUP ...`` for some of
+the groups (``core``, ``splines``, ``fit``, ``torque``, ``affine``).
 """
 
 from __future__ import annotations
@@ -47,6 +49,8 @@ from rotjax.fit import fit_spline
 N = 1 << 20  # batch of rotations (compile time hardly depends on it; call times do)
 K = 20  # keys a spline track
 TRACKS = 16
+CROWD = 1500  # affine transforms: the seed's 50 characters × 30 bones
+GROUPS = ("core", "splines", "fit", "torque", "affine")
 
 
 def _jit_times(fn: Callable, *args) -> tuple[float, float, float]:
@@ -76,9 +80,22 @@ def rotjax_loss(x, q):
     return jnp.mean(rj.distance(rj.from_6d(x), q))
 
 
-def measure_all(audit: bool) -> list[dict]:
+def affine_transforms(n: int) -> jax.Array:
+    """``n`` random affine 4×4 transforms (float32): rotation, a stretch of up to ±20 %,
+    translation."""
+    rng = np.random.default_rng(0)
+    lin = np.asarray(rj.as_matrix(rj.random(jax.random.key(3), (n,))), np.float64)
+    m = np.zeros((n, 4, 4))
+    m[:, :3, :3] = lin * np.exp(rng.uniform(-0.2, 0.2, (n, 1, 3)))
+    m[:, :3, 3] = rng.normal(size=(n, 3))
+    m[:, 3, 3] = 1.0
+    return jnp.asarray(m, jnp.float32)
+
+
+def measure_all(audit: bool, groups: tuple[str, ...] = GROUPS) -> list[dict]:
     """One row a public entry point: ``name``, ``lower`` (trace + lower, s; ``None`` for
-    the eager ones), ``compile`` (s) and ``run`` (a call after compile, s)."""
+    the eager ones), ``compile`` (s) and ``run`` (a call after compile, s); only the
+    ``groups`` of :data:`GROUPS` asked for."""
     key = jax.random.key(0)
     q = rj.random(key, (N,))
     p = rj.random(jax.random.key(1), (N,))
@@ -124,28 +141,46 @@ def measure_all(audit: bool) -> list[dict]:
                   in_axes=(0, None, None)),
          (t[:16], p[:1024], q[:1024])),
     ]
-    for name, fn, a in jitted:
-        row(name, *_jit_times(fn, *a))
+    if "core" in groups:
+        for name, fn, a in jitted:
+            row(name, *_jit_times(fn, *a))
 
     rng = np.random.default_rng(0)
     times = _data.uneven_times(rng, K)
     keys = jnp.asarray(_data.random_walk(rng, (TRACKS,), K, 10.0, 90.0), jnp.float32)
-    for cls in sp.SPLINES:
-        comp, run, _ = first_call(lambda c=cls: c(times, keys))
-        row(f"{cls.__name__}(times, keys), eager", None, comp, run)
+    if "splines" in groups:
+        for cls in sp.SPLINES:
+            comp, run, _ = first_call(lambda c=cls: c(times, keys))
+            row(f"{cls.__name__}(times, keys), eager", None, comp, run)
     s = sp.CatmullRom(times, keys)
     ts = jnp.linspace(float(times[0]), float(times[-1]), 1000)
-    row("spline evaluation (CatmullRom, 1000 t)", *_jit_times(lambda spl, u: spl(u), s, ts))
+    if "splines" in groups:
+        row("spline evaluation (CatmullRom, 1000 t)",
+            *_jit_times(lambda spl, u: spl(u), s, ts))
     samples = s(ts)
-    for cls in (sp.CatmullRom, sp.ExpMapSpline):
-        comp, run, _ = first_call(lambda c=cls: fit_spline(c, times, ts, samples, sigma=0.01))
-        row(f"fit_spline({cls.__name__}, {TRACKS} tracks × 1000 samples), eager", None, comp,
-            run)
-    with jax.enable_x64(True):
-        k60 = _data.random_walk(np.random.default_rng(1), (8,), 60, 20.0, 120.0)
-        t60 = _data.uneven_times(np.random.default_rng(1), 60)
-        comp, run, _ = first_call(lambda: sp.torque_minimal_spline(t60, k60, 32))
-        row("torque_minimal_spline 8 × 60 keys × 32 samples (float64), eager", None, comp, run)
+    if "fit" in groups:
+        for cls in (sp.CatmullRom, sp.ExpMapSpline):
+            comp, run, _ = first_call(lambda c=cls: fit_spline(c, times, ts, samples, sigma=0.01))
+            row(f"fit_spline({cls.__name__}, {TRACKS} tracks × 1000 samples), eager", None,
+                comp, run)
+    if "torque" in groups:
+        with jax.enable_x64(True):
+            k60 = _data.random_walk(np.random.default_rng(1), (8,), 60, 20.0, 120.0)
+            t60 = _data.uneven_times(np.random.default_rng(1), 60)
+            comp, run, _ = first_call(lambda: sp.torque_minimal_spline(t60, k60, 32))
+            row("torque_minimal_spline 8 × 60 keys × 32 samples (float64), eager", None, comp,
+                run)
+    if "affine" in groups:
+        from rotjax import affine
+
+        crowd = affine_transforms(CROWD)
+        comp, run, logs = first_call(affine.logm, crowd)
+        row(f"affine.logm, {CROWD} 4×4 transforms, eager", None, comp, run)
+        for name, fn, a in [("expm", affine.expm, (logs,)),
+                            ("lerp", affine.lerp, (crowd, crowd[::-1], 0.3))]:
+            comp, run, _ = first_call(fn, *a)
+            row(f"affine.{name}, {CROWD} 4×4 transforms, eager", None, comp, run)
+        row(f"affine.logm, {CROWD} 4×4 transforms, jax.jit", *_jit_times(affine.logm, crowd))
     if audit:
         start = time.perf_counter()
         subprocess.run([sys.executable, "-m", "rotjax", "audit"], check=True,
@@ -225,6 +260,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="run it all once a setting of XLA:CPU (default emitters, "
                         "classic emitters, classic at -O0; rotjax.fast_cpu_compile), each "
                         "in a fresh process, and print them side by side")
+    parser.add_argument("--only", nargs="+", choices=GROUPS, default=list(GROUPS),
+                        metavar="GROUP", help=f"only these groups, of {', '.join(GROUPS)}")
     parser.add_argument("--rows-json", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
 
@@ -235,7 +272,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"- XLA_FLAGS: {os.environ.get('XLA_FLAGS', '') or '(none)'}\n")
     if args.xla:
         return compare_settings(args.audit)
-    rows = measure_all(args.audit)
+    rows = measure_all(args.audit, tuple(args.only))
     if args.rows_json:
         with open(args.rows_json, "w") as f:
             json.dump(rows, f)

@@ -46,6 +46,7 @@ derivative is 0.
 
 from __future__ import annotations
 
+import functools
 import math
 import operator
 
@@ -246,11 +247,13 @@ def _expm_affine(top: Array) -> Array:
     return jax.lax.fori_loop(0, jnp.max(s), square, p)
 
 
-def _expm_kernel(x: Array) -> Array:
+def _expm_kernel(x: Array, form: str | None = None) -> Array:
     """``e^X`` for ``x (n, n, B)``: a chunk of 4×4 matrices whose last rows are all 0 (the
     logarithms of affine transforms, Alexa's case) takes the block form
-    :func:`_expm_affine` (``lax.cond`` on the chunk; its last row is exactly
-    ``0 0 0 1``), any other the dense :func:`_expm_dense`."""
+    :func:`_expm_affine` (its last row is exactly ``0 0 0 1``), any other the dense
+    :func:`_expm_dense`. ``form`` (:func:`_bucketed`): ``"affine"`` or ``"dense"`` when
+    the caller has read which from concrete input, so that only that branch is compiled;
+    None decides in the program (``lax.cond`` on the chunk, both branches compiled)."""
     if x.shape[0] != 4:
         return _expm_dense(x)
 
@@ -259,12 +262,14 @@ def _expm_kernel(x: Array) -> Array:
         last = jnp.zeros_like(x[3:]).at[0, 3].set(1.0)
         return jnp.concatenate([top, last])
 
+    if form is not None:
+        return affine(x) if form == "affine" else _expm_dense(x)
     return jax.lax.cond(jnp.all(_last_row(x, 0.0)), affine, _expm_dense, x)
 
 
-def _expm_impl(x: Array) -> Array:
+def _expm_impl(x: Array, form: str | None = None) -> Array:
     """``e^X`` for ``x (..., n, n)``."""
-    return _batched(_expm_kernel, x, 0.0)
+    return _batched(lambda c: _expm_kernel(c, form), x, 0.0)
 
 
 # ------------------------------------------------------------------- the logarithm
@@ -484,7 +489,7 @@ def _logm_dense(a: Array, t: Array | None = None) -> tuple[Array, Array]:
     # settle on a wrong matrix): ‖e^L − A‖₁ ≤ √eps ‖A‖₁
     if t.shape[1] == 0:
         out = out[:, :n]
-        resid = _norm1(_expm_kernel(out) - a, True)
+        resid = _norm1(_expm_dense(out) - a, True)  # not the block form: any matrix
         scale = _norm1(a, True)
     else:
         whole = jnp.concatenate([a, t], axis=1)
@@ -509,17 +514,20 @@ def _logm_affine(a: Array) -> tuple[Array, Array]:
     return jnp.concatenate([top, jnp.zeros_like(a[3:])]), ok
 
 
-def _logm_kernel(a: Array) -> tuple[Array, Array]:
+def _logm_kernel(a: Array, form: str | None = None) -> tuple[Array, Array]:
     """``(log a, ok)`` for ``a (n, n, B)``: a chunk of affine 4×4 transforms (last rows
-    all ``0 0 0 1``) by :func:`_logm_affine`, any other by :func:`_logm_dense`."""
+    all ``0 0 0 1``) by :func:`_logm_affine`, any other by :func:`_logm_dense`; ``form``
+    as for :func:`_expm_kernel` (None: ``lax.cond`` on the chunk)."""
     if a.shape[0] != 4:
         return _logm_dense(a)
+    if form is not None:
+        return _logm_affine(a) if form == "affine" else _logm_dense(a)
     return jax.lax.cond(jnp.all(_last_row(a, 1.0)), _logm_affine, _logm_dense, a)
 
 
-def _logm_impl(a: Array) -> tuple[Array, Array]:
+def _logm_impl(a: Array, form: str | None = None) -> tuple[Array, Array]:
     """``(log a, ok)`` for ``a (..., n, n)``."""
-    return _batched(_logm_kernel, a, 1.0)
+    return _batched(lambda c: _logm_kernel(c, form), a, 1.0)
 
 
 # ------------------------------------------------------- derivatives (custom_jvp)
@@ -551,31 +559,31 @@ def _apply(k: Array, e: Array) -> Array:
     )
 
 
-@jax.custom_jvp
-def _expm(x: Array) -> Array:
-    return _expm_impl(x)
+@functools.partial(jax.custom_jvp, nondiff_argnums=(1,))
+def _expm(x: Array, form: str | None = None) -> Array:
+    return _expm_impl(x, form)
 
 
 @_expm.defjvp
-def _expm_jvp(primals, tangents):
+def _expm_jvp(form, primals, tangents):
     (x,), (dx,) = primals, tangents
-    return _expm_impl(x), _apply(_expm_frechet(x), dx)
+    return _expm_impl(x, form), _apply(_expm_frechet(x), dx)
 
 
-@jax.custom_jvp
-def _logm(a: Array) -> tuple[Array, Array]:
-    return _logm_impl(a)
+@functools.partial(jax.custom_jvp, nondiff_argnums=(1,))
+def _logm(a: Array, form: str | None = None) -> tuple[Array, Array]:
+    return _logm_impl(a, form)
 
 
 @_logm.defjvp
-def _logm_jvp(primals, tangents):
+def _logm_jvp(form, primals, tangents):
     """``L = log A`` inverts the exponential, so ``L_log(A, E) = L_exp(L, ·)⁻¹ E``
     (Higham 2008, §11.1): one solve with the ``n² × n²`` matrix of :func:`_expm_frechet`
     at ``L``, invertible on the principal branch (no two eigenvalues of ``L`` differ by
     ``2πik``, ``k ≠ 0``). Cheaper to compile and run than differentiating the
     iteration."""
     (a,), (da,) = primals, tangents
-    out, ok = _logm_impl(a)
+    out, ok = _logm_impl(a, form)
     k = _expm_frechet(out)
     n = a.shape[-1]
     eye = jnp.eye(n * n, dtype=a.dtype)
@@ -586,33 +594,70 @@ def _logm_jvp(primals, tangents):
     return (out, ok), (dout, np.zeros(ok.shape, jax.dtypes.float0))
 
 
-_logm_jit = jax.jit(_logm)
-_expm_jit = jax.jit(_expm)
+_logm_jit = jax.jit(_logm, static_argnames="form")
+_expm_jit = jax.jit(_expm, static_argnames="form")
 
 _BUCKET_MAX = 1024
 
 
-def _bucketed(impl, args: tuple, cores: tuple[int, ...]):
+def _form(args: tuple, cores: tuple[int, ...], last: float, chunked: bool = False
+          ) -> str | None:
+    """The branch that the program's ``lax.cond`` takes on the concrete ``args``
+    (:func:`_logm_kernel`): ``"affine"`` when every 4×4 matrix among them has last row
+    ``0 0 0 last`` (1 for a transform, 0 for a logarithm), ``"dense"`` when one does not
+    and the batch is one chunk (``chunked`` False) or when none does; None when there is
+    no 4×4 matrix, or for a mixed batch of several chunks (each chunk decides)."""
+    mats = [np.asarray(a) for a, c in zip(args, cores, strict=True)
+            if c >= 2 and a.shape[-2:] == (4, 4)]
+    if not mats:
+        return None
+    want = np.array([0.0, 0.0, 0.0, last])
+    flags = [np.all(m[..., 3, :] == want, axis=-1) for m in mats]
+    if all(np.all(f) for f in flags):
+        return "affine"
+    if not chunked or not any(np.any(f) for f in flags):
+        return "dense"
+    return None
+
+
+def _bucketed(impl, args: tuple, cores: tuple[int, ...], form: float | None = None):
     """``impl(*args)`` with the batch flattened and, on concrete input of at most
     ``1024`` matrices, padded to a power of two (at least 8) by repeating the first entry:
     eager calls then compile a handful of shapes per function and dtype instead of one per
     batch shape (a logarithm costs 1–2 s to compile). ``cores``: the number of trailing
     (non-batch) axes of each argument; every output has one leading batch axis. Under a
-    trace the call is direct."""
+    trace the call is direct.
+
+    ``form`` (the last-row entry of an affine input: 1 for a transform, 0 for a
+    logarithm): the call is ``impl(*args, form=...)`` with the affine or dense form read
+    from the concrete input (:func:`_form`), so that the program holds the one branch it
+    runs, not both (half the compile of a 4×4 logarithm). The logarithm's branch is the
+    one its ``lax.cond`` would take (the padding repeats an entry); the exponential after
+    it (:func:`lerp`, :func:`combine`, …) takes the same form, the dense one being exact
+    for any matrix. Under a trace, and for a mixed batch of several chunks, the program
+    decides per chunk."""
+    kw = {} if form is None else {"form": None}
     if not is_concrete(*args):
-        return impl(*args)
+        return impl(*args, **kw)
     shapes = [a.shape[: a.ndim - c] for a, c in zip(args, cores, strict=True)]
     batch = tuple(np.broadcast_shapes(*shapes))
     size = math.prod(batch)
+    if form is not None and size:
+        # the matrices in one logarithm (a stack's or a pair's): more than a chunk's worth
+        # run in chunks that decide one by one
+        count = sum(size * math.prod(a.shape[a.ndim - c : -2])
+                    for a, c in zip(args, cores, strict=True)
+                    if c >= 2 and a.shape[-2:] == (4, 4))
+        kw = {"form": _form(args, cores, form, chunked=count > _CHUNK)}
     if size == 0 or size > _BUCKET_MAX:
-        return impl(*args)
+        return impl(*args, **kw)
     padded = max(8, 1 << (size - 1).bit_length())
     flat = []
     for a, c in zip(args, cores, strict=True):
         core = a.shape[a.ndim - c :]
         x = jnp.broadcast_to(a, batch + core).reshape((size,) + core)
         flat.append(jnp.concatenate([x, jnp.broadcast_to(x[:1], (padded - size,) + core)]))
-    out = impl(*flat)
+    out = impl(*flat, **kw)
     return jax.tree.map(lambda y: y[:size].reshape(batch + y.shape[1:]), out)
 
 
@@ -627,7 +672,7 @@ def expm(x: ArrayLike) -> Array:
     with last row 0 gives an affine matrix with last row exactly ``0 0 0 1``. Finite for
     finite input; differentiable (``grad``, ``jacfwd``, ``jacrev``)."""
     x = _check_square(x, "x")
-    return _bucketed(_expm_jit, (x,), (2,))
+    return _bucketed(_expm_jit, (x,), (2,), form=0.0)
 
 
 def logm(m: ArrayLike, return_ok: bool = False) -> Array | tuple[Array, Array]:
@@ -647,7 +692,7 @@ def logm(m: ArrayLike, return_ok: bool = False) -> Array | tuple[Array, Array]:
     docstring); the value there is the zero matrix, and its derivative 0.
     """
     m = _check_square(m, "m")
-    out, ok = _bucketed(_logm_jit, (m,), (2,))
+    out, ok = _bucketed(_logm_jit, (m,), (2,), form=1.0)
     return (out, ok) if return_ok else out
 
 
@@ -658,15 +703,25 @@ def add(a: ArrayLike, b: ArrayLike, return_ok: bool = False):
     a, b = _check_square(a, "a"), _check_square(b, "b")
     _same_size(a, b, "a", "b")
     broadcast_batch(("a", a.shape[:-2]), ("b", b.shape[:-2]))
-    out, ok = _bucketed(_add, promote(a, b), (2, 2))
+    out, ok = _bucketed(_add, promote(a, b), (2, 2), form=1.0)
     return (out, ok) if return_ok else out
 
 
-@jax.jit
-def _add(a, b):
-    la, oka = _logm(a)
-    lb, okb = _logm(b)
-    return _expm(la + lb), oka & okb
+def _logm_pair(a: Array, b: Array, form: str | None) -> tuple[Array, Array, Array]:
+    """``(log a, log b, ok_a & ok_b)`` for ``a, b (..., n, n)`` of one batch shape, by one
+    logarithm over the stacked pair: one copy of the iteration in the program, not two
+    (half the compile; the same work per matrix)."""
+    logs, ok = _logm(jnp.stack([a, b], axis=-3), form)
+    return logs[..., 0, :, :], logs[..., 1, :, :], ok[..., 0] & ok[..., 1]
+
+
+@functools.partial(jax.jit, static_argnames="form")
+def _add(a, b, form=None):
+    # ``form`` (:func:`_bucketed`) serves the exponential too: the logarithm of an affine
+    # transform has last row exactly 0, and the dense exponential is exact for any matrix
+    a, b = jnp.broadcast_arrays(a, b)
+    la, lb, ok = _logm_pair(a, b, form)
+    return _expm(la + lb, form), ok
 
 
 def scale(s: ArrayLike, a: ArrayLike, return_ok: bool = False):
@@ -675,14 +730,14 @@ def scale(s: ArrayLike, a: ArrayLike, return_ok: bool = False):
     a = _check_square(a, "a")
     s = as_float_array(s, "s")
     broadcast_batch(("s", s.shape), ("a", a.shape[:-2]))
-    out, ok = _bucketed(_scale, promote(s, a), (0, 2))
+    out, ok = _bucketed(_scale, promote(s, a), (0, 2), form=1.0)
     return (out, ok) if return_ok else out
 
 
-@jax.jit
-def _scale(s, a):
-    la, ok = _logm(a)
-    out = _expm(s[..., None, None] * la)
+@functools.partial(jax.jit, static_argnames="form")
+def _scale(s, a, form=None):
+    la, ok = _logm(a, form)
+    out = _expm(s[..., None, None] * la, form)
     return out, jnp.broadcast_to(ok, out.shape[:-2])
 
 
@@ -728,31 +783,31 @@ def combine(ms: ArrayLike, weights: ArrayLike, axis: int = -3, return_ok: bool =
     ms, w, ax = _check_stack(ms, weights, axis)
     ms, w = promote(ms, w)
     w = jnp.moveaxis(jnp.broadcast_to(w, ms.shape[:-2]), ax + 2, -1)
-    out, ok = _bucketed(_combine, (jnp.moveaxis(ms, ax, -3), w), (3, 1))
+    out, ok = _bucketed(_combine, (jnp.moveaxis(ms, ax, -3), w), (3, 1), form=1.0)
     return (out, ok) if return_ok else out
 
 
-@jax.jit
-def _combine(ms, w):
-    logs, ok = _logm(ms)
-    return _expm(jnp.sum(w[..., None, None] * logs, axis=-3)), jnp.all(ok, axis=-1)
+@functools.partial(jax.jit, static_argnames="form")
+def _combine(ms, w, form=None):
+    logs, ok = _logm(ms, form)
+    return _expm(jnp.sum(w[..., None, None] * logs, axis=-3), form), jnp.all(ok, axis=-1)
 
 
 def lerp(m0: ArrayLike, m1: ArrayLike, t: ArrayLike, return_ok: bool = False):
     """Alexa's interpolation ``expm((1 − t) logm m0 + t logm m1)``: :func:`combine` with
     weights ``1 − t`` and ``t``. ``t (...)`` broadcasts against the batch."""
     m0, m1, t = _check_pair(m0, m1, t)
-    out, ok = _bucketed(_lerp, promote(m0, m1, t), (2, 2, 0))
+    out, ok = _bucketed(_lerp, promote(m0, m1, t), (2, 2, 0), form=1.0)
     return (out, ok) if return_ok else out
 
 
-@jax.jit
-def _lerp(m0, m1, t):
-    l0, ok0 = _logm(m0)
-    l1, ok1 = _logm(m1)
+@functools.partial(jax.jit, static_argnames="form")
+def _lerp(m0, m1, t, form=None):
+    m0, m1 = jnp.broadcast_arrays(m0, m1)
+    l0, l1, ok = _logm_pair(m0, m1, form)
     tt = t[..., None, None]
-    out = _expm((1.0 - tt) * l0 + tt * l1)
-    return out, jnp.broadcast_to(ok0 & ok1, out.shape[:-2])
+    out = _expm((1.0 - tt) * l0 + tt * l1, form)
+    return out, jnp.broadcast_to(ok, out.shape[:-2])
 
 
 def _check_pair(m0: ArrayLike, m1: ArrayLike, t: ArrayLike) -> tuple[Array, Array, Array]:

@@ -101,6 +101,27 @@ def test_general_4x4_mixed_batches_and_chunks(transforms, dtype, monkeypatch):
     np.testing.assert_array_equal(np.asarray(out)[:5, 3], [[0.0, 0.0, 0.0, 1.0]] * 5)
 
 
+def test_eager_calls_compile_the_branch_they_take(transforms, x64):
+    """On concrete input the affine or dense form is read on the host and only that branch
+    is compiled; the result is the one of the program that decides by ``lax.cond`` (as
+    under ``jit``), for affine, general and mixed batches."""
+    aff = jnp.asarray(transforms[:8])
+    general = aff.at[:, 3, :3].set(0.05)
+    mixed = jnp.concatenate([aff[:4], general[4:]])
+    assert affine._form((aff,), (2,), 1.0) == "affine"
+    assert affine._form((aff, general), (2, 2), 1.0) == "dense"
+    assert affine._form((mixed,), (2,), 1.0) == "dense"
+    assert affine._form((jnp.zeros((2, 4, 4)),), (2,), 0.0) == "affine"
+    assert affine._form((aff[:, :3, :3],), (2,), 1.0) is None
+    assert "case" not in affine._logm_jit.lower(aff, form="affine").as_text()
+    assert "case" in affine._logm_jit.lower(aff).as_text()
+    for m in (aff, general, mixed):
+        want, ok = affine._logm_jit(m)  # form=None: the program's own cond
+        np.testing.assert_allclose(affine.logm(m), want, atol=1e-12)
+        assert bool(np.all(ok))
+        np.testing.assert_allclose(affine.expm(want), affine._expm_jit(want), atol=1e-12)
+
+
 def test_batches_split_into_chunks(monkeypatch):
     """Above ``_CHUNK`` matrices the batch runs in equal chunks (padded): the result,
     matrices and per-matrix values, is the unsplit one, in the batch's shape."""
