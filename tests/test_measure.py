@@ -171,9 +171,12 @@ def test_gradients_of_a_curve_at_rest(x64, debug_nans):
     """A curve that does not move (speed 0, a degenerate arc) still has finite gradients
     with respect to its keys."""
     q = jnp.asarray(Q0)
-    sp = jax.grad(lambda a: m.speed_profile(lambda t: rj.slerp(a, q, t), jnp.asarray([0.5])).sum())
+    # jitted: one compile each, where the eager gradient compiled every primitive
+    sp = jax.jit(jax.grad(
+        lambda a: m.speed_profile(lambda t: rj.slerp(a, q, t), jnp.asarray([0.5])).sum()))
     assert np.all(np.isfinite(np.asarray(sp(q))))
-    dev = jax.grad(lambda a: m.geodesic_deviation(lambda t: rj.slerp(a, q, t), n=8).max_angle)
+    dev = jax.jit(jax.grad(
+        lambda a: m.geodesic_deviation(lambda t: rj.slerp(a, q, t), n=8).max_angle))
     assert np.all(np.isfinite(np.asarray(dev(q))))
 
 
