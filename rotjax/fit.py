@@ -395,7 +395,9 @@ def _fit(problem: _Problem, samples, weights, rates, sigma, gyro_sigma, smoothin
     if samples.shape[0] == 1:  # one track: no vmap (its batching rules double the trace)
         out = one(base[0], samples[0], sqrt_w[0], rates[0])
         return jax.tree.map(lambda x: x[None], out)
-    return jax.vmap(one)(base, samples, sqrt_w, rates)
+    # one track traced once and batched as a jaxpr (vmap of a jit): under a plain vmap
+    # every custom_jvp of the solve is traced and then re-evaluated by the batching rules
+    return jax.vmap(jax.jit(one))(base, samples, sqrt_w, rates)
 
 
 def _check_times(x: ArrayLike, name: str) -> Array:

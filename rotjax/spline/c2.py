@@ -313,9 +313,11 @@ def _solve(delta, h, ends, boundary, max_steps):
     """Plain Newton for every track ``delta (B, K−1, 3)``, ``ends (B, 2, 3)``: one
     compilation per shape, dtype and options."""
     rtol, atol = _tolerances(delta.dtype)
-    return jax.vmap(
+    # one track traced once and batched as a jaxpr (vmap of a jit: the custom_jvp of the
+    # implicit derivative is not traced again by the batching rules)
+    return jax.vmap(jax.jit(
         lambda d, e: _newton(None, d, h, e, boundary, rtol, atol, max_steps)[:3]
-    )(delta, ends)
+    ))(delta, ends)
 
 
 @solver_jit
@@ -330,7 +332,7 @@ def _fallback(delta, h, ends, boundary, max_steps):
         y, _ = _search(stop(d), stop(h), stop(e), boundary, rtol, atol, max_steps, STAGES)
         return _newton(y, d, h, e, boundary, rtol, atol, max_steps)[:3]
 
-    return jax.vmap(one)(delta, ends)
+    return jax.vmap(jax.jit(one))(delta, ends)  # as in _solve
 
 
 def _robust_traced(delta, h, ends, boundary, max_steps):
@@ -343,21 +345,21 @@ def _robust_traced(delta, h, ends, boundary, max_steps):
     rtol, atol = _tolerances(delta.dtype)
     stop = jax.lax.stop_gradient
     d0, h0, e0 = stop(delta), stop(h), stop(ends)
-    y, ok, res = jax.vmap(
+    y, ok, res = jax.vmap(jax.jit(  # as in _solve
         lambda d, e: _newton_root(None, d, h0, e, boundary, rtol, atol, max_steps)[:3]
-    )(d0, e0)
+    ))(d0, e0)
 
     def fix(_):
         def one(d, e):
             start, _ = _search(d, h0, e, boundary, rtol, atol, max_steps, STAGES)
             return _newton_root(start, d, h0, e, boundary, rtol, atol, max_steps)[:3]
 
-        again = jax.vmap(one)(d0, e0)
+        again = jax.vmap(jax.jit(one))(d0, e0)
         return tuple(jnp.where(ok.reshape((-1,) + (1,) * (a.ndim - 1)), a, b)
                      for a, b in zip((y, ok, res), again, strict=True))
 
     y, ok, res = jax.lax.cond(jnp.all(ok), lambda _: (y, ok, res), fix, None)
-    w = jax.vmap(lambda y, d, e: _attach(y, d, h, e, boundary))(y, delta, ends)
+    w = jax.vmap(jax.jit(lambda y, d, e: _attach(y, d, h, e, boundary)))(y, delta, ends)
     return w, ok, res
 
 

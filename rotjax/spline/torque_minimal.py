@@ -247,8 +247,13 @@ def _run(flat_base, times, flat_ends, m, boundary, max_steps, fallback):
     tau = jnp.repeat(jnp.diff(times) / m, m)
     one = _lm_one if fallback else _newton_one
 
+    # the solve of one track traced once, then batched as a jaxpr (vmap of a jit): under
+    # a plain vmap every custom_jvp in optimistix's solve is traced and then re-evaluated
+    # by the batching rules
+    one_track = jax.jit(lambda b, e, tau: one(b, tau, e, _free(k, m), boundary, max_steps))
+
     def run(b, e, tau):
-        return jax.vmap(lambda b, e: one(b, tau, e, _free(k, m), boundary, max_steps))(b, e)
+        return jax.vmap(one_track, in_axes=(0, 0, None))(b, e, tau)
 
     # per device on its own tracks when the keys are sharded (:mod:`rotjax._sharding`)
     return map_tracks(run, (flat_base, flat_ends), (tau,), 1)
