@@ -606,7 +606,10 @@ def _form(args: tuple, cores: tuple[int, ...], last: float, chunked: bool = Fals
     (:func:`_logm_kernel`): ``"affine"`` when every 4×4 matrix among them has last row
     ``0 0 0 last`` (1 for a transform, 0 for a logarithm), ``"dense"`` when one does not
     and the batch is one chunk (``chunked`` False) or when none does; None when there is
-    no 4×4 matrix, or for a mixed batch of several chunks (each chunk decides)."""
+    no 4×4 matrix, or for a mixed batch of several chunks (each chunk decides). Read on
+    the host: for a batch on an accelerator, one copy of it to host memory per eager call
+    (about 1 % of a 4×4 logarithm's time on this machine's CPU: 0.07 against 3 ms for
+    1 500 float32 transforms, ``/tmp`` script, one run)."""
     mats = [np.asarray(a) for a, c in zip(args, cores, strict=True)
             if c >= 2 and a.shape[-2:] == (4, 4)]
     if not mats:
