@@ -607,9 +607,8 @@ def _form(args: tuple, cores: tuple[int, ...], last: float, chunked: bool = Fals
     ``0 0 0 last`` (1 for a transform, 0 for a logarithm), ``"dense"`` when one does not
     and the batch is one chunk (``chunked`` False) or when none does; None when there is
     no 4×4 matrix, or for a mixed batch of several chunks (each chunk decides). Read on
-    the host: for a batch on an accelerator, one copy of it to host memory per eager call
-    (about 1 % of a 4×4 logarithm's time on this machine's CPU: 0.07 against 3 ms for
-    1 500 float32 transforms, ``/tmp`` script, one run)."""
+    the host: for a batch on an accelerator, one copy of its matrices to host memory per
+    eager call."""
     mats = [np.asarray(a) for a, c in zip(args, cores, strict=True)
             if c >= 2 and a.shape[-2:] == (4, 4)]
     if not mats:
@@ -711,9 +710,15 @@ def add(a: ArrayLike, b: ArrayLike, return_ok: bool = False):
 
 
 def _logm_pair(a: Array, b: Array, form: str | None) -> tuple[Array, Array, Array]:
-    """``(log a, log b, ok_a & ok_b)`` for ``a, b (..., n, n)`` of one batch shape, by one
-    logarithm over the stacked pair: one copy of the iteration in the program, not two
-    (half the compile; the same work per matrix)."""
+    """``(log a, log b, ok_a & ok_b)`` for ``a, b (..., n, n)``. Of one shape (every eager
+    call, :func:`_bucketed`), by one logarithm over the stacked pair: one copy of the
+    iteration in the program, not two (half the compile; the same work per matrix). Of
+    shapes that broadcast (under a trace), by two, so that the smaller side's logarithms
+    are not repeated over the other's batch."""
+    if a.shape != b.shape:
+        la, oka = _logm(a, form)
+        lb, okb = _logm(b, form)
+        return la, lb, oka & okb
     logs, ok = _logm(jnp.stack([a, b], axis=-3), form)
     return logs[..., 0, :, :], logs[..., 1, :, :], ok[..., 0] & ok[..., 1]
 
@@ -722,7 +727,6 @@ def _logm_pair(a: Array, b: Array, form: str | None) -> tuple[Array, Array, Arra
 def _add(a, b, form=None):
     # ``form`` (:func:`_bucketed`) serves the exponential too: the logarithm of an affine
     # transform has last row exactly 0, and the dense exponential is exact for any matrix
-    a, b = jnp.broadcast_arrays(a, b)
     la, lb, ok = _logm_pair(a, b, form)
     return _expm(la + lb, form), ok
 
@@ -806,7 +810,6 @@ def lerp(m0: ArrayLike, m1: ArrayLike, t: ArrayLike, return_ok: bool = False):
 
 @functools.partial(jax.jit, static_argnames="form")
 def _lerp(m0, m1, t, form=None):
-    m0, m1 = jnp.broadcast_arrays(m0, m1)
     l0, l1, ok = _logm_pair(m0, m1, form)
     tt = t[..., None, None]
     out = _expm((1.0 - tt) * l0 + tt * l1, form)

@@ -113,6 +113,10 @@ def test_eager_calls_compile_the_branch_they_take(transforms, x64):
     assert affine._form((mixed,), (2,), 1.0) == "dense"
     assert affine._form((jnp.zeros((2, 4, 4)),), (2,), 0.0) == "affine"
     assert affine._form((aff[:, :3, :3],), (2,), 1.0) is None
+    # a batch of several chunks: uniform batches still read, a mixed one left to the cond
+    assert affine._form((mixed,), (2,), 1.0, chunked=True) is None
+    assert affine._form((general,), (2,), 1.0, chunked=True) == "dense"
+    assert affine._form((aff,), (2,), 1.0, chunked=True) == "affine"
     assert "case" not in affine._logm_jit.lower(aff, form="affine").as_text()
     assert "case" in affine._logm_jit.lower(aff).as_text()
     for m in (aff, general, mixed):
