@@ -216,7 +216,7 @@ def _settings_env(flags: list[str]) -> dict[str, str]:
     return env
 
 
-def compare_settings(audit: bool) -> int:
+def compare_settings(audit: bool, groups: tuple[str, ...] = GROUPS) -> int:
     """The whole measurement once a setting of :data:`SETTINGS`, each in a fresh process:
     XLA:CPU's default (MLIR) fusion emitters, its classic ones
     (:func:`rotjax.fast_cpu_compile`), and those with LLVM at -O0
@@ -228,7 +228,8 @@ def compare_settings(audit: bool) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         for i, flags in enumerate(SETTINGS.values()):
             path = os.path.join(tmp, f"{i}.json")
-            cmd = [sys.executable, "-m", "benchmarks.compile", "--rows-json", path]
+            cmd = [sys.executable, "-m", "benchmarks.compile", "--rows-json", path,
+                   "--only", *groups]
             subprocess.run(cmd + (["--audit"] if audit else []), check=True,
                            env=_settings_env(flags), stdout=subprocess.DEVNULL)
             with open(path) as f:
@@ -271,7 +272,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"- shapes: {N} rotations; splines {TRACKS} tracks × {K} keys; float32")
     print(f"- XLA_FLAGS: {os.environ.get('XLA_FLAGS', '') or '(none)'}\n")
     if args.xla:
-        return compare_settings(args.audit)
+        return compare_settings(args.audit, tuple(args.only))
     rows = measure_all(args.audit, tuple(args.only))
     if args.rows_json:
         with open(args.rows_json, "w") as f:
