@@ -247,13 +247,17 @@ def _run(flat_base, times, flat_ends, m, boundary, max_steps, fallback):
     tau = jnp.repeat(jnp.diff(times) / m, m)
     one = _lm_one if fallback else _newton_one
 
-    # the solve of one track traced once, then batched as a jaxpr (vmap of a jit): under
-    # a plain vmap every custom_jvp in optimistix's solve is traced and then re-evaluated
-    # by the batching rules
-    one_track = jax.jit(lambda b, e, tau: one(b, tau, e, _free(k, m), boundary, max_steps))
-
+    # the tracks one after another (lax.map: the solve of one track traced once, and not
+    # batched), each Newton loop stopping at its own convergence. A vmap of the solve
+    # (even of its traced jaxpr) runs a batching pass over every operation of
+    # optimistix's solve, about a second of each compile, and runs every track to the
+    # slowest one's step count. `python -m benchmarks.torque_minimal --keys 60 --samples
+    # 32 --tracks 8 --repeats 2 --no-energy`, alternating: compile 5.4 and 6.6 s (vmap)
+    # against 3.9 and 4.7 s (map), the solve 497 and 546 ms against 584 and 682 ms
     def run(b, e, tau):
-        return jax.vmap(one_track, in_axes=(0, 0, None))(b, e, tau)
+        free = _free(k, m)
+        return jax.lax.map(lambda be: one(be[0], tau, be[1], free, boundary, max_steps),
+                           (b, e))
 
     # per device on its own tracks when the keys are sharded (:mod:`rotjax._sharding`)
     return map_tracks(run, (flat_base, flat_ends), (tau,), 1)
