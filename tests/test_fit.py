@@ -21,9 +21,17 @@ SIGMA = 0.02
 
 
 @functools.cache
-def _truth(dtype_name: str = "float32"):
+def _truth():
     """A smooth curve through keys 1 s apart (as in benchmarks/fit.py), and two tracks of
-    noisy samples of it at 60 Hz."""
+    noisy samples of it at 60 Hz, all float64 (computed with x64 on, so that the cached
+    arrays do not depend on whether a float32 or a float64 test asked first: float32
+    samples made the gradient test below compile its fit twice, for the float32 samples
+    and for the float64 perturbed ones)."""
+    with jax.enable_x64(True):
+        return _truth_x64()
+
+
+def _truth_x64():
     rng = np.random.default_rng(3)
     kt = np.arange(0, DURATION + 1e-9, 1.0)
     keys = [np.array([1.0, 0, 0, 0])]
