@@ -355,8 +355,8 @@ def _inner_options(cls: type, options: dict) -> dict:
 
 @solver_jit
 def _fit(problem: _Problem, samples, weights, rates, sigma, gyro_sigma, smoothing, max_steps):
-    """Every track ``(N, …)`` fitted in one vmapped solve: ``(keys (N, K, 4), converged,
-    num_steps, residuals (N, T, 3), objective)``."""
+    """Every track ``(N, …)`` fitted in one compiled solve, one track after another:
+    ``(keys (N, K, 4), converged, num_steps, residuals (N, T, 3), objective)``."""
     base = _start_keys(problem.knots, problem.sample_times, samples, weights)
     k = problem.knots.shape[0]
     dtype = samples.dtype
@@ -392,12 +392,17 @@ def _fit(problem: _Problem, samples, weights, rates, sigma, gyro_sigma, smoothin
             ok = ok & spline.converged
         return keys, ok, sol.stats["num_steps"], res, jnp.sum(r * r)
 
-    if samples.shape[0] == 1:  # one track: no vmap (its batching rules double the trace)
+    if samples.shape[0] == 1:  # one track: no loop around the solve (nor under autodiff)
         out = one(base[0], samples[0], sqrt_w[0], rates[0])
         return jax.tree.map(lambda x: x[None], out)
-    # one track traced once and batched as a jaxpr (vmap of a jit): under a plain vmap
-    # every custom_jvp of the solve is traced and then re-evaluated by the batching rules
-    return jax.vmap(jax.jit(one))(base, samples, sqrt_w, rates)
+    # the tracks one after another (lax.map: one track's solve traced once and never
+    # batched), each Levenberg–Marquardt loop stopping at its own convergence, where a
+    # vmap ran a batching pass over the whole solve in every compile and ran every track
+    # to the slowest one's step count (up to max_steps). The mocap rows of `python -m
+    # benchmarks.fit --quick` (31 joints, CumulativeBSpline; walk, hop), the commit
+    # before against this one, two runs each: the solve 16.2, 15.4 / 14.7, 14.0 s against
+    # 8.0, 6.3 / 6.5, 5.3 s; compile 13.5, 12.1 / 8.7, 14.7 s against 7.5, 7.9 / 8.7, 9.7 s
+    return jax.lax.map(lambda a: one(*a), (base, samples, sqrt_w, rates))
 
 
 def _check_times(x: ArrayLike, name: str) -> Array:
@@ -455,8 +460,9 @@ def fit_spline(
       the returned spline is built with the options as given.
     * ``knots (K,)``: strictly increasing, their span covering every sample (and gyro)
       time; the spline's ``times``.
-    * ``samples (..., T, 4)``: one track per leading index, all fitted in one compiled,
-      vmapped call, each with its own flags; any norm, any sign.
+    * ``samples (..., T, 4)``: one track per leading index, all fitted in one compiled
+      call (the tracks solved one after another), each with its own flags; any norm, any
+      sign.
     * ``sigma``: the orientation noise scale in radians (residuals are divided by it);
       ``loss``: ``"l2"``, ``"huber"`` or ``"cauchy"``; ``weights``: ``(..., T)`` or
       ``(T,)``, non-negative, default ones.
