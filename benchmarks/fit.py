@@ -192,7 +192,8 @@ def adam(kn, ts, rots, max_steps: int) -> None:
     print(f"  Adam (lr 1e-3): within 1e-3 relative {verdict} after {steps} steps, "
           f"{elapsed:.1f} s after compile (+ the first 100 steps with a {adam_comp:.1f} s "
           f"compile); objective {float(objective(state[0])):.1f}; "
-          f"LM is {elapsed / lm_time if lm_time else float('nan'):.0f}x faster"
+          f"LM to its full tolerance is {elapsed / lm_time if lm_time else float('nan'):.1f}x "
+          "faster"
           + ("" if reached else " at least"))
 
 
