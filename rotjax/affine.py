@@ -622,7 +622,7 @@ def _form(args: tuple, cores: tuple[int, ...], last: float, chunked: bool = Fals
     return None
 
 
-def _bucketed(impl, args: tuple, cores: tuple[int, ...], form: float | None = None):
+def _bucketed(impl, args: tuple, cores: tuple[int, ...], last: float | None = None):
     """``impl(*args)`` with the batch flattened and, on concrete input of at most
     ``1024`` matrices, padded to a power of two (at least 8) by repeating the first entry:
     eager calls then compile a handful of shapes per function and dtype instead of one per
@@ -630,7 +630,7 @@ def _bucketed(impl, args: tuple, cores: tuple[int, ...], form: float | None = No
     (non-batch) axes of each argument; every output has one leading batch axis. Under a
     trace the call is direct.
 
-    ``form`` (the last-row entry of an affine input: 1 for a transform, 0 for a
+    ``last`` (the last-row entry of an affine input: 1 for a transform, 0 for a
     logarithm): the call is ``impl(*args, form=...)`` with the affine or dense form read
     from the concrete input (:func:`_form`), so that the program holds the one branch it
     runs, not both (half the compile of a 4×4 logarithm). The logarithm's branch is the
@@ -638,19 +638,19 @@ def _bucketed(impl, args: tuple, cores: tuple[int, ...], form: float | None = No
     it (:func:`lerp`, :func:`combine`, …) takes the same form, the dense one being exact
     for any matrix. Under a trace, and for a mixed batch of several chunks, the program
     decides per chunk."""
-    kw = {} if form is None else {"form": None}
+    kw = {} if last is None else {"form": None}
     if not is_concrete(*args):
         return impl(*args, **kw)
     shapes = [a.shape[: a.ndim - c] for a, c in zip(args, cores, strict=True)]
     batch = tuple(np.broadcast_shapes(*shapes))
     size = math.prod(batch)
-    if form is not None and size:
+    if last is not None and size:
         # the matrices in one logarithm (a stack's or a pair's): more than a chunk's worth
         # run in chunks that decide one by one
         count = sum(size * math.prod(a.shape[a.ndim - c : -2])
                     for a, c in zip(args, cores, strict=True)
                     if c >= 2 and a.shape[-2:] == (4, 4))
-        kw = {"form": _form(args, cores, form, chunked=count > _CHUNK)}
+        kw = {"form": _form(args, cores, last, chunked=count > _CHUNK)}
     if size == 0 or size > _BUCKET_MAX:
         return impl(*args, **kw)
     padded = max(8, 1 << (size - 1).bit_length())
@@ -674,7 +674,7 @@ def expm(x: ArrayLike) -> Array:
     with last row 0 gives an affine matrix with last row exactly ``0 0 0 1``. Finite for
     finite input; differentiable (``grad``, ``jacfwd``, ``jacrev``)."""
     x = _check_square(x, "x")
-    return _bucketed(_expm_jit, (x,), (2,), form=0.0)
+    return _bucketed(_expm_jit, (x,), (2,), last=0.0)
 
 
 def logm(m: ArrayLike, return_ok: bool = False) -> Array | tuple[Array, Array]:
@@ -694,7 +694,7 @@ def logm(m: ArrayLike, return_ok: bool = False) -> Array | tuple[Array, Array]:
     docstring); the value there is the zero matrix, and its derivative 0.
     """
     m = _check_square(m, "m")
-    out, ok = _bucketed(_logm_jit, (m,), (2,), form=1.0)
+    out, ok = _bucketed(_logm_jit, (m,), (2,), last=1.0)
     return (out, ok) if return_ok else out
 
 
@@ -705,7 +705,7 @@ def add(a: ArrayLike, b: ArrayLike, return_ok: bool = False):
     a, b = _check_square(a, "a"), _check_square(b, "b")
     _same_size(a, b, "a", "b")
     broadcast_batch(("a", a.shape[:-2]), ("b", b.shape[:-2]))
-    out, ok = _bucketed(_add, promote(a, b), (2, 2), form=1.0)
+    out, ok = _bucketed(_add, promote(a, b), (2, 2), last=1.0)
     return (out, ok) if return_ok else out
 
 
@@ -737,7 +737,7 @@ def scale(s: ArrayLike, a: ArrayLike, return_ok: bool = False):
     a = _check_square(a, "a")
     s = as_float_array(s, "s")
     broadcast_batch(("s", s.shape), ("a", a.shape[:-2]))
-    out, ok = _bucketed(_scale, promote(s, a), (0, 2), form=1.0)
+    out, ok = _bucketed(_scale, promote(s, a), (0, 2), last=1.0)
     return (out, ok) if return_ok else out
 
 
@@ -790,7 +790,7 @@ def combine(ms: ArrayLike, weights: ArrayLike, axis: int = -3, return_ok: bool =
     ms, w, ax = _check_stack(ms, weights, axis)
     ms, w = promote(ms, w)
     w = jnp.moveaxis(jnp.broadcast_to(w, ms.shape[:-2]), ax + 2, -1)
-    out, ok = _bucketed(_combine, (jnp.moveaxis(ms, ax, -3), w), (3, 1), form=1.0)
+    out, ok = _bucketed(_combine, (jnp.moveaxis(ms, ax, -3), w), (3, 1), last=1.0)
     return (out, ok) if return_ok else out
 
 
@@ -804,7 +804,7 @@ def lerp(m0: ArrayLike, m1: ArrayLike, t: ArrayLike, return_ok: bool = False):
     """Alexa's interpolation ``expm((1 − t) logm m0 + t logm m1)``: :func:`combine` with
     weights ``1 − t`` and ``t``. ``t (...)`` broadcasts against the batch."""
     m0, m1, t = _check_pair(m0, m1, t)
-    out, ok = _bucketed(_lerp, promote(m0, m1, t), (2, 2, 0), form=1.0)
+    out, ok = _bucketed(_lerp, promote(m0, m1, t), (2, 2, 0), last=1.0)
     return (out, ok) if return_ok else out
 
 

@@ -28,21 +28,17 @@ def _truth():
     samples made the gradient test below compile its fit twice, for the float32 samples
     and for the float64 perturbed ones)."""
     with jax.enable_x64(True):
-        return _truth_x64()
-
-
-def _truth_x64():
-    rng = np.random.default_rng(3)
-    kt = np.arange(0, DURATION + 1e-9, 1.0)
-    keys = [np.array([1.0, 0, 0, 0])]
-    for s in rng.normal(size=(len(kt) - 1, 3)) * 0.8:
-        keys.append(np.asarray(rotjax.multiply(keys[-1], rotjax.exp(s))))
-    ts = np.arange(0, DURATION + 1e-9, 1 / RATE)
-    curve = S.QuaternionCubic(kt, np.stack(keys).astype(np.float64))
-    q = np.asarray(curve(ts), np.float64)
-    noise = rng.normal(size=(2, len(ts), 3)) * SIGMA / np.sqrt(3)
-    samples = np.asarray(rotjax.multiply(q, rotjax.exp(noise)))  # two tracks
-    return ts, q, samples
+        rng = np.random.default_rng(3)
+        kt = np.arange(0, DURATION + 1e-9, 1.0)
+        keys = [np.array([1.0, 0, 0, 0])]
+        for s in rng.normal(size=(len(kt) - 1, 3)) * 0.8:
+            keys.append(np.asarray(rotjax.multiply(keys[-1], rotjax.exp(s))))
+        ts = np.arange(0, DURATION + 1e-9, 1 / RATE)
+        curve = S.QuaternionCubic(kt, np.stack(keys).astype(np.float64))
+        q = np.asarray(curve(ts), np.float64)
+        noise = rng.normal(size=(2, len(ts), 3)) * SIGMA / np.sqrt(3)
+        samples = np.asarray(rotjax.multiply(q, rotjax.exp(noise)))  # two tracks
+        return ts, q, samples
 
 
 def _knots(cls, step=0.25):
