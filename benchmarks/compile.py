@@ -81,15 +81,11 @@ def rotjax_loss(x, q):
 
 
 def affine_transforms(n: int) -> jax.Array:
-    """``n`` random affine 4×4 transforms (float32): rotation, a stretch of up to ±20 %,
-    translation."""
-    rng = np.random.default_rng(0)
-    lin = np.asarray(rj.as_matrix(rj.random(jax.random.key(3), (n,))), np.float64)
-    m = np.zeros((n, 4, 4))
-    m[:, :3, :3] = lin * np.exp(rng.uniform(-0.2, 0.2, (n, 1, 3)))
-    m[:, :3, 3] = rng.normal(size=(n, 3))
-    m[:, 3, 3] = 1.0
-    return jnp.asarray(m, jnp.float32)
+    """``n`` affine 4×4 transforms (float32) with a real logarithm: those of
+    :func:`benchmarks.affine.timing_transforms` (rotation times stretch, translation)."""
+    from benchmarks.affine import timing_transforms
+
+    return jnp.asarray(timing_transforms(np.random.default_rng(0), n), jnp.float32)
 
 
 def measure_all(audit: bool, groups: tuple[str, ...] = GROUPS) -> list[dict]:
