@@ -61,7 +61,7 @@ def _rms_to(spline, ts, q):
     return float(jnp.sqrt(jnp.mean(a**2)))
 
 
-def synthetic(duration: float) -> None:
+def synthetic(duration: float, classes: tuple[type, ...] = S.SPLINES) -> None:
     rng = np.random.default_rng(0)
     ts, q = _truth(duration, rng)
     noise = rng.normal(size=(len(ts), 3)) * SIGMA / np.sqrt(3)
@@ -70,13 +70,15 @@ def synthetic(duration: float) -> None:
           f"σ = {SIGMA} rad, knots every 0.1 s, float32")
     print(f"{'class':<20} {'RMS to truth / σ':>17} {'steps':>6} {'compile s':>10} "
           f"{'solve ms':>9}")
-    for cls in S.SPLINES:
+    for cls in classes:
         kn = _knots(cls, duration)
         comp, run, res = first_call(lambda kn=kn, cls=cls: fit_spline(
             cls, kn, ts, samples, sigma=SIGMA).rms, )
         res = fit_spline(cls, kn, ts, samples, sigma=SIGMA)
         print(f"{cls.__name__:<20} {_rms_to(res.spline, ts, q) / SIGMA:17.3f} "
               f"{int(res.num_steps):6d} {comp:10.1f} {run * 1e3:9.1f}")
+    if S.CumulativeBSpline not in classes:
+        return
     bad = samples.copy()
     hit = rng.random(len(ts)) < 0.03
     r = rng.normal(size=(int(hit.sum()), 4))
@@ -203,6 +205,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--duration", type=float, default=10.0)
     parser.add_argument("--adam-steps", type=int, default=20000)
     parser.add_argument("--adam-only", action="store_true")
+    parser.add_argument("--classes", nargs="+", metavar="CLASS",
+                        choices=[c.__name__ for c in S.SPLINES],
+                        help="the synthetic table for these classes only (the outlier "
+                        "table runs when CumulativeBSpline is among them), and no mocap")
     args = parser.parse_args(argv)
     if args.adam_only:
         ts, rots = _clip(mocap_dir() / MOCAP_CLIPS[0])
@@ -211,7 +217,11 @@ def main(argv: list[str] | None = None) -> None:
         return
     for line in machine_description():
         print(line)
-    synthetic(3.0 if args.quick else args.duration)
+    duration = 3.0 if args.quick else args.duration
+    if args.classes:
+        synthetic(duration, tuple(c for c in S.SPLINES if c.__name__ in args.classes))
+        return
+    synthetic(duration)
     mocap(0 if args.quick else args.adam_steps)
 
 

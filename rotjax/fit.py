@@ -35,8 +35,9 @@ eigenvalue of at most its weight) does not move it. The start carries no gradien
 optimum does not depend on the chart).
 
 Solve. Levenberg–Marquardt (``optimistix.least_squares``, its convergence test on the RMS
-norm, every residual scaled by ``sigma`` so that both of its tolerances are in radians),
-each damped step through the normal equations ``(JᵀJ + μI) Δ = −Jᵀr``. A sample touches
+norm, every residual scaled by ``sigma`` so that both of its tolerances are in radians;
+its trust region also accepts a step that changes the objective by no more than its
+rounding, :class:`_RoundingTrustRegion`), each damped step through the normal equations ``(JᵀJ + μI) Δ = −Jᵀr``. A sample touches
 only the keys of its segment, so ``JᵀJ`` is block banded in the keys (``3 × 3`` blocks,
 half-bandwidth ``key_support − 1`` = 3 for the local classes ``CatmullRom``, ``Squad``,
 ``CumulativeBSpline``): :class:`_WindowedNormal` reads ``J`` by colouring with
@@ -45,10 +46,14 @@ window of keys, and factors it by the block-banded LU of :mod:`rotjax._banded`, 
 a step; no Jacobian of all samples × all keys is formed, and no reverse-mode pass (see
 its docstring for why). The globally coupled classes (``C2Spline``, ``QuaternionCubic``,
 ``ExpMapSpline``: every key moves every segment through a tridiagonal solve, with
-influence decaying like ``(2 − √3)^d ≈ 0.27^d`` over ``d`` knots) get the band of width
-``w = 4`` as a preconditioner and iterative refinement to the exact step
-(:class:`_DampedNormal`, :class:`~rotjax._banded.BlockBanded` ``refine``); a spline of at
-most nine keys is materialized whole. The fit is differentiable in the samples, weights
+influence decaying like ``(2 − √3)^d ≈ 0.27^d`` over ``d`` knots) read ``J`` the same
+way with a window of ``w = 8`` keys around each row's segment: the band summed from it
+leaves out the keys beyond the window and the colouring folds keys ``8`` apart onto each
+other, so it is a preconditioner (contraction ``‖I − M⁻¹(JᵀJ + μI)‖ ≈ 0.01``, measured
+on 41-key fits of all three classes, μ from 1e-3 to 1), and iterative refinement with
+exact products ``JᵀJx`` (a forward and a reverse product each) makes the step exact; a
+spline of at most nine keys is read whole (its window is every key) and solved
+directly. The fit is differentiable in the samples, weights
 and rates by implicit differentiation of the optimum (``optimistix.ImplicitAdjoint``, the
 band of the Hessian, refined likewise for the global classes; the Hessian tagged
 symmetric, :class:`~rotjax._banded.SymmetricImplicitAdjoint`).
@@ -58,6 +63,7 @@ from __future__ import annotations
 
 import inspect
 import operator as _operator
+from collections.abc import Callable
 
 import equinox as eqx
 import jax
@@ -86,15 +92,21 @@ __all__ = ["fit_spline", "FitResult", "LOSSES"]
 
 LOSSES = ("l2", "huber", "cauchy")
 
-#: Half-bandwidth (in keys) of the banded preconditioner of the globally coupled classes,
-#: and the refinement steps by dtype bits, chosen for an assumed contraction of about 0.02
-#: a step (the influence ``0.27^d`` beyond the band); measured once: a float32
-#: QuaternionCubic step (103 keys, 1 201 samples, largest component 2.5e-2) agreed with a
-#: dense solve to 3e-9, at μ from 1e-3 to 1e3.
+#: The window (in keys) of the globally coupled classes' step preconditioner, the
+#: half-bandwidth of their adjoint's banded Hessian, and the refinement steps of both by
+#: dtype bits. The step's contraction was measured at about 0.01 a refinement (spectral
+#: radius of ``I − M⁻¹(JᵀJ + μI)``, 41 keys, 481 samples, μ = 1e-3 and 1, each global
+#: class; 0.03 for the band of width 4 read from the exact ``JᵀJ`` that it replaced, 0.003
+#: for a window of 10), so 4 steps reach float32 rounding and 8 float64's. The adjoint's
+#: band of width 4 contracts by about 0.03: a QuaternionCubic step of that form (103
+#: keys, 1 201 samples, float32) agreed with a dense solve to 3e-9.
+_GLOBAL_WIDTH = 8
 _GLOBAL_BANDWIDTH = 4
 _REFINE = {32: 4, 64: 8}
 #: Power iterations of the start keys.
 _POWER_STEPS = 8
+#: Rounding of the objective, in units of eps times it (:class:`_RoundingTrustRegion`).
+_ROUNDING = 8
 #: Gauss–Legendre nodes and weights on [0, 1], three points.
 _GL_U = np.array([0.5 - 0.5 * np.sqrt(0.6), 0.5, 0.5 + 0.5 * np.sqrt(0.6)])
 _GL_W = np.array([5.0, 8.0, 5.0]) / 18.0
@@ -180,14 +192,19 @@ class _Problem(eqx.Module):
         """``log(q(t_i)* ⊗ s_i)`` ``(..., T, 3)``, radians."""
         return _log(_mul(_conj(spline(self.sample_times)), samples))
 
-    def windows(self, k: int) -> Array:
-        """The first key of every residual row ``(R,)``, in :meth:`residuals`' order."""
+    def windows(self, k: int, width: int) -> Array:
+        """The first key of every residual row's window of ``width`` keys ``(R,)``, in
+        :meth:`residuals`' order: the class's :meth:`~AbstractSpline.first_key` for the
+        local classes; for the global ones the window around the row's segment ``i``
+        (keys ``i − (width − 2) // 2`` on), kept inside the keys."""
         breaks = self.kind.breakpoints(self.knots)
 
         def first(t):
             seg = jnp.clip(jnp.searchsorted(breaks, t, side="right") - 1, 0,
                            breaks.shape[0] - 2)
-            return self.kind.first_key(seg, k)
+            if self.kind.key_support is not None:
+                return self.kind.first_key(seg, k)
+            return jnp.clip(seg - (width - 2) // 2, 0, k - width)
 
         parts = [first(self.sample_times)]
         if self.gyro_times is not None:
@@ -237,52 +254,36 @@ class _LeastSquaresStep(lx.AbstractLinearSolver):
         return True
 
 
-class _DampedNormal(_LeastSquaresStep):
-    """The damped least-squares step for optimistix's ``A = [J; √μ I]`` through the normal
-    equations ``(JᵀJ + μI) x = Aᵀv``, with ``μ`` capped (:func:`_cap`) and the square
-    solve by ``inner`` (a :class:`~rotjax._banded.BlockBanded`): the general path, for
-    the globally coupled classes."""
-
-    inner: BlockBanded
-
-    def init(self, operator: lx.AbstractLinearOperator, options):
-        struct = operator.in_structure()
-        e0 = jnp.zeros(struct.shape, struct.dtype).at[0, 0].set(1.0)
-        sqrt_mu = _cap(operator.mv(e0)[1][0, 0])
-        at = operator.transpose()
-
-        def normal(x):
-            jx = operator.mv(x)[0]
-            return at.mv((jx, jnp.zeros_like(x))) + sqrt_mu * sqrt_mu * x
-
-        square = lx.FunctionLinearOperator(normal, struct, lx.symmetric_tag)
-        return self.inner.init(square, options), at, sqrt_mu
-
-    def compute(self, state, vector, options):
-        inner, at, sqrt_mu = state
-        v1, v2 = vector
-        rhs = at.mv((v1, jnp.zeros_like(v2))) + sqrt_mu * v2
-        return self.inner.compute(inner, rhs, options)
-
-
-
 class _WindowedNormal(_LeastSquaresStep):
     """The damped least-squares step ``min |A x − v|`` for optimistix's operator ``A = [J;
-    √μ I]`` when every residual row ``n`` (a 3-vector) depends only on the ``width`` keys
-    from ``windows[n]`` on: forward-mode products only.
+    √μ I]``, with the band of ``AᵀA`` read by forward-mode products only.
 
-    ``J`` is read by colouring its columns (keys ``≡ c (mod width)`` share a probe: no row
-    sees two of them), ``width · 3`` Jacobian-vector products; each row's blocks
-    ``J_{n,a} (3 × 3)``, ``a < width``, are picked from the colour of key
-    ``windows[n] + a``; ``AᵀA = JᵀJ + μI`` is summed block by block into the band of
-    half-bandwidth ``width − 1`` and factored by :func:`rotjax._banded.factor`, and
-    ``Aᵀv = Jᵀ v₁ + √μ v₂`` is formed from the same blocks. No transposed (reverse-mode)
-    pass: on XLA:CPU the transposes of the spline code fused into kernels that recompute
-    their operands, about 70× the cost of the forward products here (profiled once while
-    building this, not by a benchmark: 1.2 s against 17 ms a step, 1 201 samples)."""
+    Every residual row ``n`` (a 3-vector) is taken to depend only on the ``width`` keys
+    from ``windows[n]`` on. ``J`` is read by colouring its columns (keys ``≡ c (mod
+    width)`` share a probe: no row sees two of them), ``width · 3`` Jacobian-vector
+    products; each row's blocks ``J_{n,a} (3 × 3)``, ``a < width``, are picked from the
+    colour of key ``windows[n] + a``; ``AᵀA = JᵀJ + μI`` is summed block by block into the
+    band of half-bandwidth ``width − 1`` and factored by :func:`rotjax._banded.factor`.
+
+    * ``refine = 0`` (the local classes, whose rows do depend on their window only, and a
+      global class read whole, ``width = K``): the band is ``AᵀA`` exactly, and ``Aᵀv =
+      Jᵀv₁ + √μ v₂`` is formed from the same blocks. No transposed (reverse-mode) pass: on
+      XLA:CPU the transposes of the spline code fused into kernels that recompute their
+      operands, about 70× the cost of the forward products here (profiled once while
+      building this, not by a benchmark: 1.2 s against 17 ms a step, 1 201 samples).
+    * ``refine > 0`` (a global class, whose rows reach every key): the band ``M`` is an
+      approximation (keys beyond the window dropped, keys ``width`` apart folded onto each
+      other), and ``refine`` steps of iterative refinement ``x ← x + M⁻¹ (Aᵀv − AᵀA x)``
+      with exact products (``Jx`` forward, ``Jᵀ`` by transposition; Golub and Van Loan,
+      *Matrix Computations*, §3.5.3) make the step exact to the extent that
+      ``‖I − M⁻¹AᵀA‖ < 1`` contracts (module docstring: about 0.01). Only the refinement
+      transposes, unbatched; the band that it replaced was read from ``(2·4 + 1)·3``
+      batched products with ``AᵀA``, each a forward and a reverse pass, and the fit's
+      compile took about twice as long."""
 
     windows: Array
     width: int = eqx.field(static=True)
+    refine: int = eqx.field(static=True, default=0)
 
     def init(self, operator: lx.AbstractLinearOperator, options):
         del options
@@ -302,12 +303,25 @@ class _WindowedNormal(_LeastSquaresStep):
         band = jax.ops.segment_sum(pair.reshape((-1, b, b)), seg.reshape(-1),
                                    num_segments=k * band_w).reshape((k, band_w, b, b))
         band = band.at[:, w - 1].add(sqrt_mu * sqrt_mu * jnp.eye(b, dtype=band.dtype))
-        return _banded.factor(band), blocks, sqrt_mu
+        exact = (operator, operator.transpose()) if self.refine else None
+        return _banded.factor(band), blocks, sqrt_mu, exact
 
     def compute(self, state, vector, options):
         del options
-        factors, blocks, sqrt_mu = state
+        factors, blocks, sqrt_mu, exact = state
         v1, v2 = vector
+        if exact is not None:
+            op, at = exact
+
+            def step(_, x):
+                # Aᵀv − AᵀA x = Jᵀ(v₁ − Jx) + √μ (v₂ − √μ x): one transpose a step, and
+                # the first step from x = 0 is the solve with the band alone (a single
+                # transpose in the program, not a second one for Aᵀv)
+                gap = at.mv((v1 - op.mv(x)[0], jnp.zeros_like(x)))
+                return x + _banded.solve(factors, gap + sqrt_mu * (v2 - sqrt_mu * x))
+
+            x = jax.lax.fori_loop(0, self.refine + 1, step, jnp.zeros_like(v2))
+            return x, lx.RESULTS.successful, {}
         k = v2.shape[0]
         w = self.width
         contrib = jnp.einsum("naio,no->nai", blocks, v1)  # (R, w, 3)
@@ -317,21 +331,67 @@ class _WindowedNormal(_LeastSquaresStep):
         return _banded.solve(factors, atv), lx.RESULTS.successful, {}
 
 
+class _RoundingTrustRegion(optx.ClassicalTrustRegion):
+    """optimistix's classical trust region (accept a step when the objective falls by at
+    least ``low_cutoff`` of the predicted fall), that also accepts a step whose change of
+    the objective ``f = ½|r|²`` is within its rounding, ``f_new − f ≤ c · eps · f``
+    with ``c = _ROUNDING`` (keeping the step size). Near the optimum the predicted fall is
+    below the rounding of ``f``, so whether a step is accepted was decided by the
+    rounding alone: a float32 fit at its optimum had its steps rejected until one
+    happened to round down, and the convergence test, which only an accepted step runs,
+    waited with it (mocap tracks of 50–128 steps whose objective had stopped moving)."""
 
-def _solvers(problem: _Problem, k: int, dtype) -> tuple[lx.AbstractLinearSolver, BlockBanded]:
-    """``(step solver, adjoint solver)`` for ``k`` keys (module docstring): forward-only
-    windowed normal equations for the local classes, the banded LU of ``JᵀJ`` (refined
-    for the global classes) otherwise; the adjoint's Hessian solve by the band."""
+    def step(self, first_step, y, y_eval, f_info, f_eval_info, state):
+        step_size, accept, result, new_state = super().step(
+            first_step, y, y_eval, f_info, f_eval_info, state)
+        f, f_eval = f_info.as_min(), f_eval_info.as_min()
+        flat = f_eval - f <= _ROUNDING * jnp.finfo(jnp.result_type(f)).eps * jnp.abs(f)
+        flat = flat & jnp.invert(accept)
+        kept = jnp.where(flat, state.step_size, new_state.step_size)
+        new_state = eqx.tree_at(lambda st: st.step_size, new_state, kept)
+        return kept, accept | flat, result, new_state
+
+
+def _quiet(**_: object) -> None:
+    return None
+
+
+class _LevenbergMarquardt(optx.AbstractGaussNewton):
+    """``optimistix.LevenbergMarquardt`` (damped Newton descent, classical trust region)
+    with :class:`_RoundingTrustRegion` as its search."""
+
+    rtol: float
+    atol: float
+    norm: Callable
+    descent: optx.DampedNewtonDescent
+    search: _RoundingTrustRegion
+    verbose: Callable
+
+    def __init__(self, rtol: float, atol: float, norm: Callable,
+                 linear_solver: lx.AbstractLinearSolver):
+        self.rtol = rtol
+        self.atol = atol
+        self.norm = norm
+        self.descent = optx.DampedNewtonDescent(linear_solver=linear_solver)
+        self.search = _RoundingTrustRegion()
+        self.verbose = _quiet
+
+
+def _solvers(problem: _Problem, k: int, dtype) -> tuple[_WindowedNormal, BlockBanded]:
+    """``(step solver, adjoint solver)`` for ``k`` keys (module docstring): the windowed
+    normal equations, exact for the local classes and a global class of at most
+    ``_GLOBAL_WIDTH + 1`` keys, refined for the other global ones; the adjoint's Hessian
+    solve by its band (refined likewise)."""
     cls = problem.kind
     if cls.key_support is not None:
         width = min(cls.key_support, k)
-        return _WindowedNormal(problem.windows(k), width), BlockBanded(bandwidth=width - 1)
-    if k - 1 <= _GLOBAL_BANDWIDTH * 2:
-        banded = BlockBanded(bandwidth=k - 1)
-    else:
-        banded = BlockBanded(bandwidth=_GLOBAL_BANDWIDTH,
-                             refine=_REFINE[jnp.finfo(dtype).bits])
-    return _DampedNormal(banded), banded
+        return (_WindowedNormal(problem.windows(k, width), width),
+                BlockBanded(bandwidth=width - 1))
+    if k <= _GLOBAL_WIDTH + 1:  # read whole: the window is every key
+        return _WindowedNormal(problem.windows(k, k), k), BlockBanded(bandwidth=k - 1)
+    refine = _REFINE[jnp.finfo(dtype).bits]
+    return (_WindowedNormal(problem.windows(k, _GLOBAL_WIDTH), _GLOBAL_WIDTH, refine),
+            BlockBanded(bandwidth=_GLOBAL_BANDWIDTH, refine=refine))
 
 
 def _tolerances(dtype) -> tuple[float, float]:
@@ -374,7 +434,7 @@ def _fit(problem: _Problem, samples, weights, rates, sigma, gyro_sigma, smoothin
             # its conds: 33k traced operations for one CumulativeBSpline fit, 20k with
             # it; the fit's compile halves, its gradient's trace drops by a third).
             jax.checkpoint(lambda d, a: problem.residuals(d, a)),
-            optx.LevenbergMarquardt(rtol=rtol, atol=atol, norm=optx.rms_norm, linear_solver=solver),
+            _LevenbergMarquardt(rtol, atol, optx.rms_norm, solver),
             x0,
             args,
             max_steps=max_steps,

@@ -195,17 +195,23 @@ def test_gradient_with_respect_to_the_samples_matches_finite_differences(x64):
         np.testing.assert_allclose(float(jnp.sum(g * v)), float(fd), rtol=1e-5, atol=1e-9)
 
 
-def test_windowed_normal_equations_match_a_dense_solve(x64):
-    """The forward-only band of JᵀJ + μI and Aᵀv against the dense Jacobian."""
-    from rotjax.fit import _Problem
+@pytest.mark.parametrize("cls, step", [(S.CatmullRom, 0.25), (S.QuaternionCubic, 0.1)],
+                         ids=["local", "global-refined"])
+def test_windowed_normal_equations_match_a_dense_solve(x64, cls, step):
+    """The step of the forward-only band of JᵀJ + μI against a dense solve with the
+    dense Jacobian: exact for a local class; for a global class of 21 keys (windows of 8
+    keys, every row reaching every key) exact after the refinement."""
+    from rotjax.fit import _Problem, _solvers
 
-    cls = S.CatmullRom
     ts, _, samples = _truth()
-    kn = jnp.asarray(_knots(cls))
+    kn = jnp.asarray(np.arange(0, DURATION + 1e-9, step))
     ts = jnp.asarray(ts)
     k = kn.shape[0]
     problem = _Problem(kind=cls, options={}, knots=kn, sample_times=ts, gyro_times=None,
                        quad_times=None, quad_weights=None, loss="cauchy")
+    solver, _ = _solvers(problem, k, jnp.float64)
+    assert isinstance(solver, _WindowedNormal)
+    assert solver.refine == (0 if cls.key_support else 8)
     base = jnp.asarray(rotjax.exp(np.random.default_rng(2).normal(size=(k, 3)) * 0.3))
     args = (base, jnp.asarray(samples[0]), jnp.ones(len(ts)), jnp.zeros((0, 3)), SIGMA, 1.0,
             0.0)
@@ -218,7 +224,6 @@ def test_windowed_normal_equations_match_a_dense_solve(x64):
         r, lin = jax.linearize(lambda d: problem.residuals(d, args), x)
         op = lx.FunctionLinearOperator(lambda y: (lin(y), np.sqrt(mu) * y),
                                        jax.eval_shape(lambda: x))
-        solver = _WindowedNormal(problem.windows(k), 4)
         got, _, _ = solver.compute(solver.init(op, {}), (r, jnp.zeros_like(x)), {})
         j = jax.jacfwd(lambda d: problem.residuals(d, args))(x).reshape(-1, 3 * k)
         want = jnp.linalg.solve(j.T @ j + mu * jnp.eye(3 * k), j.T @ r.reshape(-1))
@@ -282,3 +287,33 @@ def test_constant_options_under_jit_are_read_while_tracing():
         jax.jit(lambda x: fit_spline(cls, kn, ts, x, sigma=0.0).spline.keys)(s)
     with pytest.raises(ValueError, match="smoothing"):
         jax.jit(lambda x: fit(x, smoothing=-1.0))(s)
+
+
+def test_a_step_that_leaves_the_objective_within_rounding_is_accepted():
+    """The trust region's extra rule (``_RoundingTrustRegion``): a step whose objective
+    change is within the rounding of ``f`` is accepted with the step size kept; a rise
+    beyond it is rejected (the step size shrinks) and a fall accepted, as in optimistix's
+    classical trust region."""
+    import lineax as lx
+    import optimistix as optx
+
+    from rotjax.fit import _RoundingTrustRegion
+
+    search = _RoundingTrustRegion()
+    jac = lx.MatrixLinearOperator(jnp.eye(2, dtype=jnp.float32))
+    r = jnp.asarray([1.0, 2.0], jnp.float32)
+    info = optx.FunctionInfo.ResidualJac(r, jac)
+    y = jnp.zeros(2, jnp.float32)
+    y_eval = -1e-3 * r  # along the model's descent: a predicted fall of about 5e-3
+    state = search.init(y, info)
+
+    def step(scale):
+        return search.step(jnp.asarray(False), y, y_eval, info,
+                           optx.FunctionInfo.ResidualJac(r * scale, jac), state)
+
+    size, accept, _, _ = step(1.0)  # the objective unchanged: accepted, size kept
+    assert bool(accept) and float(size) == float(state.step_size)
+    size, accept, _, _ = step(1.0 + 1e-4)  # a rise of 1e-4: rejected, size shrinks
+    assert not bool(accept) and float(size) < float(state.step_size)
+    size, accept, _, _ = step(1.0 - 1e-3)  # the predicted fall: accepted (and grown)
+    assert bool(accept) and float(size) > float(state.step_size)
