@@ -34,29 +34,30 @@ iterations from the nearest sample: a lone glitch among the samples of a window 
 eigenvalue of at most its weight) does not move it. The start carries no gradient (the
 optimum does not depend on the chart).
 
-Solve. Levenberg–Marquardt (``optimistix.least_squares``, its convergence test on the RMS
-norm, every residual scaled by ``sigma`` so that both of its tolerances are in radians;
-its trust region also accepts a step that changes the objective by no more than its
-rounding, :class:`_RoundingTrustRegion`), each damped step through the normal equations ``(JᵀJ + μI) Δ = −Jᵀr``. A sample touches
-only the keys of its segment, so ``JᵀJ`` is block banded in the keys (``3 × 3`` blocks,
-half-bandwidth ``key_support − 1`` = 3 for the local classes ``CatmullRom``, ``Squad``,
-``CumulativeBSpline``): :class:`_WindowedNormal` reads ``J`` by colouring with
-``key_support · 3`` forward-mode products, sums the band and ``Jᵀr`` from each row's
-window of keys, and factors it by the block-banded LU of :mod:`rotjax._banded`, ``O(K)``
-a step; no Jacobian of all samples × all keys is formed, and no reverse-mode pass (see
-its docstring for why). The globally coupled classes (``C2Spline``, ``QuaternionCubic``,
-``ExpMapSpline``: every key moves every segment through a tridiagonal solve, with
-influence decaying like ``(2 − √3)^d ≈ 0.27^d`` over ``d`` knots) read ``J`` the same
-way with a window of ``w = 8`` keys around each row's segment: the band summed from it
-leaves out the keys beyond the window and the colouring folds keys ``8`` apart onto each
-other, so it is a preconditioner (contraction ``‖I − M⁻¹(JᵀJ + μI)‖ ≈ 0.01``, measured
-on 41-key fits of all three classes, μ from 1e-3 to 1), and iterative refinement with
-exact products ``JᵀJx`` (a forward and a reverse product each) makes the step exact; a
-spline of at most nine keys is read whole (its window is every key) and solved
-directly. The fit is differentiable in the samples, weights
-and rates by implicit differentiation of the optimum (``optimistix.ImplicitAdjoint``, the
-band of the Hessian, refined likewise for the global classes; the Hessian tagged
-symmetric, :class:`~rotjax._banded.SymmetricImplicitAdjoint`).
+Solve. Levenberg–Marquardt (``optimistix.least_squares``, its convergence test on the
+RMS norm, every residual scaled by ``sigma`` so that both of its tolerances are in
+radians; its trust region also accepts a step that changes the objective by no more than
+its rounding, :class:`_RoundingTrustRegion`), each damped step through the normal
+equations ``(JᵀJ + μI) Δ = −Jᵀr``. A sample touches only the keys of its segment, so
+``JᵀJ`` is block banded in the keys (``3 × 3`` blocks, half-bandwidth ``key_support −
+1`` = 3 for the local classes ``CatmullRom``, ``Squad``, ``CumulativeBSpline``):
+:class:`_WindowedNormal` reads ``J`` by colouring with ``key_support · 3`` forward-mode
+products, sums the band and ``Jᵀr`` from each row's window of keys, and factors it by
+the block-banded LU of :mod:`rotjax._banded`, ``O(K)`` a step; no Jacobian of all
+samples × all keys is formed, and no reverse-mode pass (see its docstring for why). The
+globally coupled classes (``C2Spline``, ``QuaternionCubic``, ``ExpMapSpline``: every key
+moves every segment through a tridiagonal solve, with influence decaying like ``(2 −
+√3)^d ≈ 0.27^d`` over ``d`` knots) read ``J`` the same way with a window of ``w = 8``
+keys around each row's segment: the band summed from it leaves out the keys beyond the
+window and the colouring folds keys ``8`` apart onto each other, so it is a
+preconditioner (contraction ``‖I − M⁻¹(JᵀJ + μI)‖ ≈ 0.01``, measured on 41-key fits of
+all three classes, μ from 1e-3 to 1), and iterative refinement with exact products
+``JᵀJx`` (a forward and a reverse product each) makes the step exact; a spline of at
+most nine keys is read whole (its window is every key) and solved directly. The fit is
+differentiable in the samples, weights and rates by implicit differentiation of the
+optimum (``optimistix.ImplicitAdjoint``, the band of the Hessian, refined likewise for
+the global classes; the Hessian tagged symmetric,
+:class:`~rotjax._banded.SymmetricImplicitAdjoint`).
 """
 
 from __future__ import annotations

@@ -53,9 +53,12 @@ __all__ = ["AbstractSpline", "AbstractQuaternionCubic"]
 
 
 def check_knots(
-    times: ArrayLike, keys: ArrayLike, min_keys: int = 2, last: int = 4
+    times: ArrayLike, keys: ArrayLike, min_keys: int = 2, last: int = 4,
+    normalize: bool = True,
 ) -> tuple[Array, Array]:
-    """Validate and promote ``times (K,)`` and ``keys (..., K, last)``.
+    """Validate and promote ``times (K,)`` and ``keys (..., K, last)``
+    (``normalize=False``: validate only, for a class whose own compiled build promotes
+    and normalizes them with :func:`promote_normalize`, one compile fewer on a new shape).
 
     Shapes are checked always (they are static); on concrete values, also that the
     times are finite and strictly increasing and that the keys are finite. The keys come
@@ -84,15 +87,18 @@ def check_knots(
     # NumPy, not jnp: under an outer jit, jnp would stage even a constant's check.
     if is_concrete(keys) and not np.all(np.isfinite(np.asarray(keys))):
         raise ValueError("keys: expected finite values, got NaN or inf")
-    return _promote_normalize(times, keys)
+    return _promote_normalize(times, keys) if normalize else (times, keys)
 
 
-@jax.jit
-def _promote_normalize(times: Array, keys: Array) -> tuple[Array, Array]:
-    """The common dtype and unit keys, in one compiled call (op by op, a new shape cost
-    about a second of small compiles)."""
+def promote_normalize(times: Array, keys: Array) -> tuple[Array, Array]:
+    """``times`` and ``keys`` in their common dtype, the keys unit."""
     times, keys = promote(times, keys)
     return times, _normalize(keys)
+
+
+#: :func:`promote_normalize` in one compiled call (op by op, a new shape cost about a
+#: second of small compiles).
+_promote_normalize = jax.jit(promote_normalize)
 
 
 def fallback_where_failed(
@@ -165,7 +171,7 @@ def check_end_velocities(
             raise ValueError(
                 f"end_velocities: only for boundary='clamped', got boundary={boundary!r}"
             )
-        return jnp.zeros(batch + (2, 3), dtype)
+        return np.zeros(batch + (2, 3), dtype)  # NumPy: no compile of a fill per shape
     if end_velocities is None or len(end_velocities) != 2:
         raise ValueError(
             "end_velocities: expected (w_start, w_end), each (..., 3), for "

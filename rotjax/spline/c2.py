@@ -28,6 +28,7 @@ from rotjax.spline._base import (
     fallback_where_failed,
     gather,
     horner,
+    promote_normalize,
 )
 from rotjax.spline._cubic import slopes
 
@@ -369,7 +370,12 @@ def _build(times, keys, ends, boundary, max_steps, traced_robust=False):
     options (separate small compiles cost about a third more): the keys unflipped, the
     increments ``Δ_i = log(q_i* ⊗ q_{i+1})``, ``h``, plain Newton's ``(w, ok, residual)``
     for every track, and the coefficients of ``w``. ``traced_robust``: the fallback
-    included (:func:`_robust_traced`), for a robust build inside a trace."""
+    included (:func:`_robust_traced`), for a robust build inside a trace. The times and
+    keys come promoted to their common dtype and the keys normalized
+    (:func:`~rotjax.spline._base.promote_normalize`, here rather than in a compile of its
+    own)."""
+    times, keys = promote_normalize(times, keys)
+    ends = ends.astype(keys.dtype)
     keys = _unflip(keys)
     delta = _log(_mul(_conj(keys[..., :-1, :]), keys[..., 1:, :]))
     h = jnp.diff(times)
@@ -379,7 +385,7 @@ def _build(times, keys, ends, boundary, max_steps, traced_robust=False):
     w, ok, res = map_tracks(lambda d, e, h: solve(d, h, e, boundary, max_steps),
                             (delta.reshape((-1, k - 1, 3)), ends.reshape((-1, 2, 3))), (h,), 1)
     w = w.reshape(batch + (k, 3))
-    return keys, delta, h, (w, ok, res), _coefficients(w, delta, h)
+    return times, keys, delta, h, (w, ok, res), _coefficients(w, delta, h)
 
 
 def _coefficients(w: Array, delta: Array, h: Array) -> Array:
@@ -461,15 +467,16 @@ class C2Spline(AbstractSpline):
         robust: bool = True,
     ):
         boundary = check_boundary(boundary, BOUNDARIES)
-        times, keys = check_knots(times, keys)
+        times, keys = check_knots(times, keys, normalize=False)  # promoted by _build
         batch = keys.shape[:-2]
         k = keys.shape[-2]
-        ends = check_end_velocities(end_velocities, boundary, batch, keys.dtype)
+        ends = check_end_velocities(end_velocities, boundary, batch,
+                                    jnp.result_type(times, keys))
         # Inside a trace the failing tracks are not known: a robust build then compiles
         # the fallback into the same program (:func:`_robust_traced`).
         traced = robust and not is_concrete(times, keys, ends)
-        keys, delta, h, (w, ok, res), coeffs = _build(times, keys, ends, boundary, max_steps,
-                                                      traced)
+        times, keys, delta, h, (w, ok, res), coeffs = _build(times, keys, ends, boundary,
+                                                             max_steps, traced)
         if boundary == "periodic" and is_concrete(keys):
             gap = float(jnp.max(_distance(keys[..., 0, :], keys[..., -1, :])))
             if gap > 1e3 * float(jnp.finfo(keys.dtype).eps) ** 0.5:
