@@ -64,7 +64,6 @@ from __future__ import annotations
 
 import inspect
 import operator as _operator
-from collections.abc import Callable
 
 import equinox as eqx
 import jax
@@ -353,29 +352,12 @@ class _RoundingTrustRegion(optx.ClassicalTrustRegion):
         return kept, accept | flat, result, new_state
 
 
-def _quiet(**_: object) -> None:
-    return None
-
-
-class _LevenbergMarquardt(optx.AbstractGaussNewton):
-    """``optimistix.LevenbergMarquardt`` (damped Newton descent, classical trust region)
-    with :class:`_RoundingTrustRegion` as its search."""
-
-    rtol: float
-    atol: float
-    norm: Callable
-    descent: optx.DampedNewtonDescent
-    search: _RoundingTrustRegion
-    verbose: Callable
-
-    def __init__(self, rtol: float, atol: float, norm: Callable,
-                 linear_solver: lx.AbstractLinearSolver):
-        self.rtol = rtol
-        self.atol = atol
-        self.norm = norm
-        self.descent = optx.DampedNewtonDescent(linear_solver=linear_solver)
-        self.search = _RoundingTrustRegion()
-        self.verbose = _quiet
+def _levenberg_marquardt(rtol: float, atol: float, solver: lx.AbstractLinearSolver):
+    """``optimistix.LevenbergMarquardt`` (RMS norm) with :class:`_RoundingTrustRegion`
+    as its search."""
+    lm = optx.LevenbergMarquardt(rtol=rtol, atol=atol, norm=optx.rms_norm,
+                                 linear_solver=solver)
+    return eqx.tree_at(lambda s: s.search, lm, _RoundingTrustRegion())
 
 
 def _solvers(problem: _Problem, k: int, dtype) -> tuple[_WindowedNormal, BlockBanded]:
@@ -435,7 +417,7 @@ def _fit(problem: _Problem, samples, weights, rates, sigma, gyro_sigma, smoothin
             # its conds: 33k traced operations for one CumulativeBSpline fit, 20k with
             # it; the fit's compile halves, its gradient's trace drops by a third).
             jax.checkpoint(lambda d, a: problem.residuals(d, a)),
-            _LevenbergMarquardt(rtol, atol, optx.rms_norm, solver),
+            _levenberg_marquardt(rtol, atol, solver),
             x0,
             args,
             max_steps=max_steps,
