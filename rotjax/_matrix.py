@@ -163,27 +163,105 @@ def _safe_inverse(m: Array, lead: bool = False) -> tuple[Array, Array, Array]:
     return jnp.where(_batch(good, lead), adj / safe, _eye_like(m, lead)), det, good
 
 
+def _eig3(m: Array, lead: bool = False) -> tuple[Array, Array, Array]:
+    """The eigenvalues of real 3×3 ``m`` as ``(λ₁, c, h)``, each ``(...)``: a real
+    eigenvalue ``λ₁`` (the largest, when all three are real) and the other two
+    ``c ± √h``, a complex pair ``c ± i√(−h)`` where ``h < 0``.
+
+    The characteristic polynomial of ``B = m − σI``, ``σ = tr m / 3`` (shifted first, so
+    that no ``(tr m)²`` cancels against the minors), is ``x³ + px + q`` with ``p`` the sum
+    of ``B``'s principal 2×2 minors and ``q = −det B``. Where ``D = q²/4 + p³/27 > 0``
+    there is one real root, ``x₁ = u + v`` with ``u = ∛(−q/2 − sgn(q)√D)`` (the term
+    without cancellation) and ``v = −p/(3u)``; the pair is ``−x₁/2 ± i(√3/2)(u − v)``
+    (Cardano), so ``h = −¾(u − v)²``. Otherwise all three are real:
+    ``x_k = 2r cos(φ/3 − 2πk/3)``, ``r = √(−p/3)``, ``cos φ = −q/(2r³)``; ``x₀`` is the
+    largest and the other two are ``−x₀/2 ± √3 r sin(φ/3)``, so ``h = 3r² sin²(φ/3)``.
+    Neither form divides by a difference of eigenvalues: ``h`` keeps its relative
+    accuracy as a pair closes up."""
+    e = _entries(m, lead)
+    sigma = (e[0][0] + e[1][1] + e[2][2]) / 3.0
+    b = [[e[r][k] - sigma if r == k else e[r][k] for k in range(3)] for r in range(3)]
+    p = (
+        b[0][0] * b[1][1] - b[0][1] * b[1][0]
+        + b[0][0] * b[2][2] - b[0][2] * b[2][0]
+        + b[1][1] * b[2][2] - b[1][2] * b[2][1]
+    )
+    q = -_det_adjugate_entries(b)[0]
+    d = q * q / 4.0 + p**3 / 27.0
+    one = d > 0
+    sd = jnp.sqrt(jnp.where(one, d, 0.0))
+    u = jnp.cbrt(-q / 2.0 - jnp.where(q < 0, -sd, sd))
+    safe_u = jnp.where(u == 0, 1.0, u)
+    v = jnp.where(u == 0, 0.0, -p / (3.0 * safe_u))  # u = 0 only where p = q = 0
+    r2 = jnp.maximum(-p / 3.0, 0.0)
+    r = jnp.sqrt(r2)
+    safe_r = jnp.where(r == 0, 1.0, r)
+    cos_phi = jnp.clip(jnp.where(r == 0, 1.0, -q / (2.0 * safe_r**3)), -1.0, 1.0)
+    third = jnp.arccos(cos_phi) / 3.0
+    x1 = jnp.where(one, u + v, 2.0 * r * jnp.cos(third))
+    h = jnp.where(one, -0.75 * (u - v) ** 2, 3.0 * r2 * jnp.sin(third) ** 2)
+    return sigma + x1, sigma - x1 / 2.0, h
+
+
+def _eig3_pair(m: Array, lam1: Array, lead: bool = False) -> tuple[Array, Array, Array]:
+    """``(c, h, π)`` of the eigenvalue pair ``c ± √h`` of real 3×3 ``m`` other than its
+    real eigenvalue ``lam1`` (``π = λ₂λ₃``), from the restriction of ``m`` to the pair's
+    invariant plane instead of the characteristic polynomial. That plane is the
+    orthogonal complement of the left eigenvector ``w`` of ``lam1`` (``wᵀm = λ₁wᵀ``, so
+    ``wᵀ(mx) = 0`` whenever ``wᵀx = 0``), which the columns of ``m − λ₁I`` span and
+    whose cross product gives ``w``; with an orthonormal basis ``U`` (3×2) of it the pair
+    are the eigenvalues of the 2×2 ``Uᵀ m U = [[α, β], [γ, δ]]``: ``c = (α + δ)/2``,
+    ``h = ((α − δ)/2)² + βγ``.
+
+    The polynomial's roots near a double root are as sensitive as ``√eps`` (for a pair
+    ``δ`` apart, ``eps/δ``, so ``h ≈ −δ²`` loses ``eps/δ²`` relative accuracy: the
+    square roots of a rotation by ``π − δ`` in :func:`rotjax.affine._sqrtm_eig3` lost a
+    digit at ``δ = 0.01``); this form loses ``eps/δ`` there, what the matrix's own
+    conditioning allows. It needs ``lam1`` well separated from the pair (its left
+    eigenvector is then well conditioned)."""
+    e = _entries(m, lead)
+    cols = [[e[r][k] - lam1 if r == k else e[r][k] for r in range(3)] for k in range(3)]
+
+    def cross(a, b):
+        return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+    def dot(a, b):
+        return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+    # w: the largest of the three cross products of the columns; u1: the longest column
+    crosses = [cross(cols[1], cols[2]), cross(cols[2], cols[0]), cross(cols[0], cols[1])]
+    norms = [dot(w, w) for w in crosses]
+    best01 = norms[0] >= norms[1]
+    w = [jnp.where(best01, a, b) for a, b in zip(crosses[0], crosses[1], strict=True)]
+    wn = jnp.where(best01, norms[0], norms[1])
+    best = norms[2] > wn
+    w = [jnp.where(best, a, b) for a, b in zip(crosses[2], w, strict=True)]
+    lens = [dot(c, c) for c in cols]
+    pick01 = lens[0] >= lens[1]
+    u1 = [jnp.where(pick01, a, b) for a, b in zip(cols[0], cols[1], strict=True)]
+    un = jnp.where(pick01, lens[0], lens[1])
+    pick = lens[2] > un
+    u1 = [jnp.where(pick, a, b) for a, b in zip(cols[2], u1, strict=True)]
+    un = jnp.where(pick, lens[2], un)
+    u1 = [x / jnp.sqrt(jnp.where(un > 0, un, 1.0)) for x in u1]
+    u2 = cross(w, u1)
+    n2 = dot(u2, u2)
+    u2 = [x / jnp.sqrt(jnp.where(n2 > 0, n2, 1.0)) for x in u2]
+
+    def apply(u):  # m u
+        return [e[r][0] * u[0] + e[r][1] * u[1] + e[r][2] * u[2] for r in range(3)]
+
+    mu1, mu2 = apply(u1), apply(u2)
+    a, b, g, d = dot(u1, mu1), dot(u1, mu2), dot(u2, mu1), dot(u2, mu2)
+    half = (a - d) / 2.0
+    return (a + d) / 2.0, half * half + b * g, a * d - b * g
+
+
 def _max_imag_eig3(m: Array, lead: bool = False) -> Array:
     """The largest ``|Im λ|`` over the eigenvalues of real 3×3 ``m``, ``(...)``: 0 when all
-    are real. From the characteristic polynomial ``λ³ − t₁λ² + t₂λ − t₃`` shifted to
-    ``x³ + px + q`` (``λ = x + t₁/3``): with ``D = q²/4 + p³/27 > 0`` there is one real
-    root and a pair ``−(u + v)/2 ± i (√3/2)(u − v)``, ``u, v = ∛(−q/2 ± √D)`` (Cardano);
-    otherwise all roots are real."""
-    e = _entries(m, lead)
-    t1 = e[0][0] + e[1][1] + e[2][2]
-    t2 = (
-        e[0][0] * e[1][1] - e[0][1] * e[1][0]
-        + e[0][0] * e[2][2] - e[0][2] * e[2][0]
-        + e[1][1] * e[2][2] - e[1][2] * e[2][1]
-    )
-    t3 = _det_adjugate_entries(e)[0]
-    p = t2 - t1 * t1 / 3.0
-    q = -2.0 * t1**3 / 27.0 + t1 * t2 / 3.0 - t3
-    d = q * q / 4.0 + p**3 / 27.0
-    pos = d > 0
-    sd = jnp.sqrt(jnp.where(pos, d, 0.0))
-    u, v = jnp.cbrt(-q / 2.0 + sd), jnp.cbrt(-q / 2.0 - sd)
-    return jnp.where(pos, (3.0**0.5 / 2.0) * jnp.abs(u - v), 0.0)
+    are real (:func:`_eig3`)."""
+    h = _eig3(m, lead)[2]
+    return jnp.sqrt(jnp.maximum(-h, 0.0))
 
 
 @jax.custom_jvp

@@ -35,7 +35,9 @@ entry's logarithm is the zero matrix (so a failed :func:`combine` term acts as t
 identity); values are finite either way, and so are derivatives.
 
 **Derivatives.** :func:`logm` and :func:`expm` iterate a data-dependent number of times
-(``lax.while_loop``), which reverse-mode autodiff cannot traverse; both carry a
+(``lax.while_loop``), which reverse-mode autodiff cannot traverse, and the logarithm's
+closed-form square roots go through eigenvalues (not differentiable where they repeat);
+both carry a
 ``custom_jvp`` whose tangent is the Fréchet derivative ``L_f(A, E)`` as an explicit
 linear map: for the exponential materialized by ``n²`` forward-mode passes through its
 polynomial and squarings, for the logarithm the inverse of the exponential's at ``log A``
@@ -67,6 +69,8 @@ from rotjax._arrays import (
 from rotjax._dtypes import accept_sixteen_bit
 from rotjax._matrix import (
     _det_adjugate,
+    _eig3,
+    _eig3_pair,
     _eye_like,
     _inverse,
     _max_imag_eig3,
@@ -385,6 +389,50 @@ def _sqrtm_product(a: Array) -> tuple[Array, Array]:
     return y, _settled(dist, prev, tol, eps) & good & _finite(y)
 
 
+def _sqrtm_eig3(a: Array, eig: tuple[Array, Array, Array, Array]
+                ) -> tuple[Array, tuple[Array, Array, Array, Array], Array]:
+    """The principal square root of 3×3 ``a (3, 3, B)`` (components first) in closed form,
+    from its eigenvalues ``eig = (λ₁, c, h, π)`` (:func:`rotjax._matrix._eig3`: ``λ₁`` real,
+    the pair ``λ₂,₃ = c ± √h``, and ``π = λ₂λ₃ = c² − h``).
+
+    ``a^{1/2} = r(a)`` for the quadratic ``r`` that interpolates ``√`` at the eigenvalues
+    (Hermite interpolation where they repeat; Higham 2008, Def. 1.4). In Newton's form on
+    ``λ₂, λ₃, λ₁`` its divided differences are ``1/(s₂ + s₃)`` and
+    ``−1/((s₁ + s₂)(s₁ + s₃)(s₂ + s₃))`` (``s_i = √λ_i``, principal: no difference of
+    eigenvalues is divided, so repeated eigenvalues need no special case), which gives,
+    with ``D = a − cI``,
+
+        a^{1/2} = (D + (c + P) I − (D² − hI) / Q) / S,
+        P = s₂s₃ = √π,  S = s₂ + s₃ = √(2(c + P)),  Q = (s₁ + s₂)(s₁ + s₃) = λ₁ + s₁S + P,
+
+    all real (for a complex pair, ``S = 2 Re s₂`` and ``P = |λ₂|``), and ``c + P =
+    −h/(P − c)`` for ``c < 0`` without cancellation. The root's eigenvalues follow:
+    ``(s₁, S/2, h/S², P)``. One matrix product, against the several inverses of a
+    Denman–Beavers root; near a half turn (``S`` small) it loses the ``eps/δ`` that the
+    root's conditioning costs any method. ``ok`` is False where no real principal root
+    exists (``λ₁ ≤ 0``, ``π ≤ 0``, or the pair on the negative real axis: ``c + P ≤ 0``);
+    the root is then the identity. An eigenvalue computed from a nearly defective
+    cluster is off by up to ``eps^{1/3}``, which the interpolant carries into the root's
+    non-normal part (on ``s(I + N) + 1e-9 E``, ``N`` nilpotent, the logarithm stayed
+    within 1e-14 of scipy's in float64, measured); :func:`_logm_dense`'s final check
+    that ``e^L`` reproduces the input flags what such an error would spoil."""
+    lam1, c, h, prod = eig
+    pos = jnp.maximum(prod, 0.0)
+    big = jnp.sqrt(pos)
+    cp = jnp.where(c >= 0, c + big, -h / jnp.where(big - c > 0, big - c, 1.0))
+    ok = (lam1 > 0) & (prod > 0) & (cp > 0) & jnp.isfinite(cp)
+    one = jnp.ones_like(c)
+    s1 = jnp.sqrt(jnp.where(ok, lam1, 1.0))
+    ssum = jnp.sqrt(jnp.where(ok, 2.0 * cp, 4.0))
+    big = jnp.where(ok, big, 1.0)
+    q = jnp.where(ok, lam1, 1.0) + s1 * ssum + big
+    eye = _eye_like(a, True)
+    d = jnp.where(ok, a, eye) - jnp.where(ok, c, one) * eye
+    hh = jnp.where(ok, h, 0.0)
+    root = (d + jnp.where(ok, cp, 2.0) * eye - (_mm(d, d, True) - hh * eye) / q) / ssum
+    return root, (s1, ssum / 2.0, hh / ssum**2, big), ok
+
+
 def _alpha(x: Array) -> Array:
     """``α₂(X) = max(‖X²‖₁^{1/2}, ‖X³‖₁^{1/3}) ≤ ‖X‖₁`` for ``x (n, n, B)``: the Padé
     error ``Σ_{k ≥ 2m+1} c_k X^k`` of :func:`_logm_dense` is bounded by
@@ -400,6 +448,100 @@ def _alpha(x: Array) -> Array:
 
 def _settled(change: Array, prev: Array, tol: float, eps: float) -> Array:
     return (change <= tol) | ((change <= eps**0.5) & (change > 0.25 * prev))
+
+
+def _roots_db(a: Array, t: Array, start_ok: Array, theta: float, halve
+              ) -> tuple[Array, Array, Array, Array, Array]:
+    """The square roots of :func:`_logm_dense` for 4×4 ``a (4, 4, B)``: Denman–Beavers,
+    the first by the two-inverse form, the rest by the product form. Returns ``(x, u,
+    k, near, good)``: the last root, its translation, the number of roots, whether it is
+    within ``θ`` of the identity, and whether every root existed."""
+    eye = _eye_like(a, True)
+
+    def cond(carry):
+        k, x, u, kk, near, good = carry
+        return (k < _ROOTS) & jnp.any(~near & good)
+
+    def body(carry):
+        k, x, u, kk, near, good = carry
+        root, ok = _sqrtm_product(jnp.where(near | ~good, eye, x))
+        active = ~near & good
+        x = jnp.where(active, root, x)
+        u = halve(x, u, active)
+        kk = kk + active.astype(kk.dtype)
+        good = good & (ok | ~active)
+        near = near | (_alpha(x - eye) <= theta)
+        return k + 1, x, u, kk, near, good
+
+    x0 = jnp.where(start_ok, a, eye)
+    near0 = _alpha(x0 - eye) <= theta
+    # the first root by the two-inverse form (accurate near eigenvalues at −1), the rest
+    # by the product form
+    root, ok1 = _sqrtm_db(jnp.where(near0, eye, x0))
+    x1 = jnp.where(near0, x0, root)
+    u1 = halve(x1, t, ~near0)
+    good1 = start_ok & (ok1 | near0)
+    kk1 = (~near0).astype(jnp.int32)
+    near1 = near0 | (_alpha(x1 - eye) <= theta)
+    _, x, u, kk, near, good = jax.lax.while_loop(cond, body, (0, x1, u1, kk1, near1, good1))
+    return x, u, kk, near, good
+
+
+def _roots_eig3(a: Array, t: Array, start_ok: Array, theta: float, halve
+                ) -> tuple[Array, Array, Array, Array, Array]:
+    """The square roots of :func:`_logm_dense` for 3×3 ``a (3, 3, B)`` (returns as
+    :func:`_roots_db`): in closed form (:func:`_sqrtm_eig3`), the eigenvalues solved
+    once (:func:`rotjax._matrix._eig3`) and carried from root to root.
+
+    Measured against ``scipy.linalg.logm`` (float64 reference) on 2 000 sheared
+    transforms of ``benchmarks/affine.py`` rounded to float32: largest error 9.8e-5
+    (1.0e-4 with Denman–Beavers roots), median 5.8e-7 (1.3e-6); on rotations by π − δ in
+    float64, 3.1e-12 at δ = 1e-3 (1.2e-11)."""
+    eye = _eye_like(a, True)
+    x0 = jnp.where(start_ok, a, eye)
+    lam1, c, h = _eig3(x0, True)
+    # a pair closer to itself than to λ₁ (a rotation near a half turn): read it off the
+    # invariant plane (:func:`rotjax._matrix._eig3_pair`) rather than the polynomial
+    c2, h2, prod2 = _eig3_pair(x0, lam1, True)
+    plane = (lam1 - c) ** 2 > 4.0 * jnp.abs(h)
+    eig0 = (lam1, jnp.where(plane, c2, c), jnp.where(plane, h2, h),
+            jnp.where(plane, prod2, c * c - h))
+    near0 = _alpha(x0 - eye) <= theta
+
+    def cond(carry):
+        k, x, u, kk, eig, near, good = carry
+        return (k < _ROOTS) & jnp.any(~near & good)
+
+    def body(carry):
+        k, x, u, kk, eig, near, good = carry
+        active = ~near & good
+        root, eig_new, ok = _sqrtm_eig3(x, eig)
+        x = jnp.where(active, root, x)
+        eig = tuple(jnp.where(active, e1, e0) for e1, e0 in zip(eig_new, eig, strict=True))
+        u = halve(x, u, active)
+        kk = kk + active.astype(kk.dtype)
+        good = good & (ok | ~active)
+        near = near | (_alpha(x - eye) <= theta)
+        return k + 1, x, u, kk, eig, near, good
+
+    # The first root, polished by one Newton step ``Y ← ½(Y + Y⁻¹A)``: the closed form is
+    # a polynomial in A, so the error from the pair's eigenvalues (h to eps/δ relative,
+    # near a half turn by π − δ: what separates the pair) commutes with A and the step
+    # squares it (in float32 it left 6× the Denman–Beavers root's error at δ = 0.02).
+    # The later roots' eigenvalues no longer depend on h: the pair of the first root has
+    # ``h' = h/S² = (c − P)/2``.
+    active = ~near0 & start_ok
+    root, eig1, ok = _sqrtm_eig3(x0, eig0)
+    inv, _, ok_inv = _safe_inverse(root, True)
+    polished = 0.5 * (root + _mm(inv, x0, True))
+    x1 = jnp.where(active & ok & ok_inv, polished, jnp.where(active, root, x0))
+    eig1 = tuple(jnp.where(active, e1, e0) for e1, e0 in zip(eig1, eig0, strict=True))
+    u1 = halve(x1, t, active)
+    good1 = start_ok & (ok | ~active)
+    near1 = near0 | (_alpha(x1 - eye) <= theta)
+    start = (0, x1, u1, active.astype(jnp.int32), eig1, near1, good1)
+    _, x, u, kk, _, near, good = jax.lax.while_loop(cond, body, start)
+    return x, u, kk, near, good
 
 
 def _logm_dense(a: Array, t: Array | None = None) -> tuple[Array, Array]:
@@ -436,32 +578,10 @@ def _logm_dense(a: Array, t: Array | None = None) -> tuple[Array, Array]:
             return u
         return jnp.where(active, _mm(_inverse(root + eye, True), u, True), u)
 
-    def cond(carry):
-        k, x, u, kk, near, good = carry
-        return (k < _ROOTS) & jnp.any(~near & good)
-
-    def body(carry):
-        k, x, u, kk, near, good = carry
-        root, ok = _sqrtm_product(jnp.where(near | ~good, eye, x))
-        active = ~near & good
-        x = jnp.where(active, root, x)
-        u = halve(x, u, active)
-        kk = kk + active.astype(kk.dtype)
-        good = good & (ok | ~active)
-        near = near | (_alpha(x - eye) <= theta)
-        return k + 1, x, u, kk, near, good
-
-    x0 = jnp.where(start_ok, a, eye)
-    near0 = _alpha(x0 - eye) <= theta
-    # the first root by the two-inverse form (accurate near eigenvalues at −1), the rest
-    # by the product form
-    root, ok1 = _sqrtm_db(jnp.where(near0, eye, x0))
-    x1 = jnp.where(near0, x0, root)
-    u1 = halve(x1, t, ~near0)
-    good1 = start_ok & (ok1 | near0)
-    kk1 = (~near0).astype(jnp.int32)
-    near1 = near0 | (_alpha(x1 - eye) <= theta)
-    _, x, u, kk, near, good = jax.lax.while_loop(cond, body, (0, x1, u1, kk1, near1, good1))
+    if n == 3:
+        x, u, kk, near, good = _roots_eig3(a, t, start_ok, theta, halve)
+    else:
+        x, u, kk, near, good = _roots_db(a, t, start_ok, theta, halve)
     ok = good & near
     xm = jnp.where(ok, jnp.concatenate([x - eye, u], axis=1), 0.0)
     nodes, weights = np.polynomial.legendre.leggauss(m)
@@ -581,9 +701,11 @@ def _logm_jvp(form, primals, tangents):
     (Higham 2008, §11.1): one solve with the ``n² × n²`` matrix of :func:`_expm_frechet`
     at ``L``, invertible on the principal branch (no two eigenvalues of ``L`` differ by
     ``2πik``, ``k ≠ 0``). Cheaper to compile and run than differentiating the
-    iteration."""
+    iteration. ``L`` comes from :func:`_logm` itself, so that a higher derivative takes
+    this rule again rather than differentiate the square roots (whose closed form goes
+    through the eigenvalues, not differentiable where they repeat)."""
     (a,), (da,) = primals, tangents
-    out, ok = _logm_impl(a, form)
+    out, ok = _logm(a, form)
     k = _expm_frechet(out)
     n = a.shape[-1]
     eye = jnp.eye(n * n, dtype=a.dtype)
@@ -680,10 +802,13 @@ def expm(x: ArrayLike) -> Array:
 def logm(m: ArrayLike, return_ok: bool = False) -> Array | tuple[Array, Array]:
     """The principal real logarithm of ``m (..., n, n)``, n = 3 or 4 (module docstring).
 
-    Inverse scaling and squaring with Denman–Beavers square roots and a Gauss–Legendre
-    Padé step (:func:`_logm_impl`); at most 16 iterations per root and 40 roots under
-    ``jit``. A batch iterates until its slowest matrix has converged (masked), so its
-    time per matrix grows with its hardest member.
+    Inverse scaling and squaring with a Gauss–Legendre Padé step (:func:`_logm_dense`):
+    the square roots of a 3×3 matrix or of an affine 4×4 transform's linear part in
+    closed form from its eigenvalues (:func:`_sqrtm_eig3`, one matrix product a root),
+    those of a general 4×4 matrix by Denman–Beavers iterations (at most 16 per root); at
+    most 40 roots under ``jit``. A batch takes roots until its slowest matrix is close
+    enough to the identity (masked), so its time per matrix grows with its hardest
+    member.
 
     The result ``L`` satisfies ``expm(L) = m`` with the eigenvalues of ``L`` in the strip
     ``|Im λ| < π``; for a rotation ``R(θ n)``, ``θ < π``, it is ``hat(θ n)``

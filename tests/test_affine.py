@@ -79,6 +79,45 @@ def test_3x3_and_large_norms(x64):
     )
 
 
+def test_closed_form_roots_on_hard_spectra(dtype):
+    """The 3×3 square roots come in closed form from the eigenvalues (affine._sqrtm_eig3):
+    scipy's logarithm on the spectra where that could go wrong: rotations near a half turn
+    (a pair 2δ apart; float64 down to δ = 1e-3, float32 at δ = 0.1), repeated
+    eigenvalues (uniform scales, an SPD stretch (2, 2, 5)), and a nearly defective cluster
+    ``s(I + N) + 1e-9 E`` (``N`` nilpotent: eigenvalues off by eps^(1/3)), as 3×3 and as
+    affine 4×4 input."""
+    rng = np.random.default_rng(4)
+    axes = unit(rng.normal(size=(6, 3)))
+    f64 = _name(dtype) == "float64"
+    deltas = (1e-1, 1e-2, 1e-3) if f64 else (1e-1,)
+    frame = Rotation.random(4, random_state=7).as_matrix()
+    nil = 0.3 * np.triu(rng.normal(size=(4, 3, 3)), 1)
+    parts = [Rotation.from_rotvec((np.pi - d) * axes).as_matrix() * 1.5 for d in deltas]
+    parts += [
+        np.stack([0.2 * np.eye(3), 7.0 * np.eye(3)]),
+        frame @ np.diag([2.0, 2.0, 5.0]) @ frame.transpose(0, 2, 1),
+        3.0 * (np.eye(3) + nil) + 1e-9 * rng.normal(size=(4, 3, 3)),
+        Rotation.from_rotvec([0.0, 2.5, 0.0]).as_matrix() @ (np.eye(3) + nil),
+    ]
+    m3 = np.concatenate(parts)
+    m4 = np.zeros((len(m3), 4, 4))
+    m4[:, :3, :3], m4[:, :3, 3], m4[:, 3, 3] = m3, rng.normal(size=(len(m3), 3)), 1.0
+    # near a half turn the logarithm's condition number is about 1/δ: within 100 eps/δ
+    # (Denman–Beavers roots, and the closed form without its plane and Newton step, left
+    # 1.2e-11 and 2.1e-10 at δ = 1e-3 in float64, measured)
+    eps = float(jnp.finfo(dtype).eps)
+    tol = np.full(len(m3), TOL[_name(dtype)])
+    tol[: 6 * len(deltas)] = np.minimum(TOL[_name(dtype)], 100 * eps / np.repeat(deltas, 6))
+    for m in (m3, m4):
+        x = np.asarray(m, dtype)
+        want = np.stack([sl.logm(a).real for a in x.astype(float)])
+        log, ok = affine.logm(jnp.asarray(x), return_ok=True)
+        assert bool(np.all(ok))
+        scale = np.maximum(1.0, np.max(np.abs(want), axis=(1, 2)))
+        err = np.max(np.abs(np.asarray(log, float) - want), axis=(1, 2))
+        np.testing.assert_array_less(err, tol * scale)
+
+
 def test_general_4x4_mixed_batches_and_chunks(transforms, dtype, monkeypatch):
     """A batch of affine transforms takes the block form (3×3 roots carrying the
     translation), any other batch the dense 4×4 iteration: both match scipy, agree with
