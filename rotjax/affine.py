@@ -493,8 +493,8 @@ def _roots_eig3(a: Array, t: Array, start_ok: Array, theta: float, halve
     :func:`_roots_db`): in closed form (:func:`_sqrtm_eig3`), the eigenvalues solved
     once (:func:`rotjax._matrix._eig3`) and carried from root to root.
 
-    Measured against ``scipy.linalg.logm`` (float64 reference) on 2 000 sheared
-    transforms of ``benchmarks/affine.py`` rounded to float32: largest error 9.8e-5
+    Against ``scipy.linalg.logm`` (measured once, while writing it, on 2 000 sheared
+    transforms of ``benchmarks/affine.py`` rounded to float32): largest error 9.8e-5
     (1.0e-4 with Denman–Beavers roots), median 5.8e-7 (1.3e-6); on rotations by π − δ in
     float64, 3.1e-12 at δ = 1e-3 (1.2e-11)."""
     eye = _eye_like(a, True)
