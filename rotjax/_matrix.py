@@ -163,21 +163,11 @@ def _safe_inverse(m: Array, lead: bool = False) -> tuple[Array, Array, Array]:
     return jnp.where(_batch(good, lead), adj / safe, _eye_like(m, lead)), det, good
 
 
-def _eig3(m: Array, lead: bool = False) -> tuple[Array, Array, Array]:
-    """The eigenvalues of real 3×3 ``m`` as ``(λ₁, c, h)``, each ``(...)``: a real
-    eigenvalue ``λ₁`` (the largest, when all three are real) and the other two
-    ``c ± √h``, a complex pair ``c ± i√(−h)`` where ``h < 0``.
-
-    The characteristic polynomial of ``B = m − σI``, ``σ = tr m / 3`` (shifted first, so
-    that no ``(tr m)²`` cancels against the minors), is ``x³ + px + q`` with ``p`` the sum
-    of ``B``'s principal 2×2 minors and ``q = −det B``. Where ``D = q²/4 + p³/27 > 0``
-    there is one real root, ``x₁ = u + v`` with ``u = ∛(−q/2 − sgn(q)√D)`` (the term
-    without cancellation) and ``v = −p/(3u)``; the pair is ``−x₁/2 ± i(√3/2)(u − v)``
-    (Cardano), so ``h = −¾(u − v)²``. Otherwise all three are real:
-    ``x_k = 2r cos(φ/3 − 2πk/3)``, ``r = √(−p/3)``, ``cos φ = −q/(2r³)``; ``x₀`` is the
-    largest and the other two are ``−x₀/2 ± √3 r sin(φ/3)``, so ``h = 3r² sin²(φ/3)``.
-    Neither form divides by a difference of eigenvalues: ``h`` keeps its relative
-    accuracy as a pair closes up."""
+def _depressed(m: Array, lead: bool = False) -> tuple[Array, Array, Array]:
+    """``(σ, p, q)``: the characteristic polynomial of real 3×3 ``m`` shifted by
+    ``σ = tr m / 3``, ``x³ + px + q`` with ``x = λ − σ``: ``p`` the sum of the principal 2×2
+    minors of ``B = m − σI`` and ``q = −det B`` (shifted first, so that no ``(tr m)²``
+    cancels against the minors)."""
     e = _entries(m, lead)
     sigma = (e[0][0] + e[1][1] + e[2][2]) / 3.0
     b = [[e[r][k] - sigma if r == k else e[r][k] for k in range(3)] for r in range(3)]
@@ -186,13 +176,35 @@ def _eig3(m: Array, lead: bool = False) -> tuple[Array, Array, Array]:
         + b[0][0] * b[2][2] - b[0][2] * b[2][0]
         + b[1][1] * b[2][2] - b[1][2] * b[2][1]
     )
-    q = -_det_adjugate_entries(b)[0]
+    return sigma, p, -_det_adjugate_entries(b)[0]
+
+
+def _cardano(p: Array, q: Array) -> tuple[Array, Array, Array]:
+    """``(one, u, v)`` for ``x³ + px + q``: ``one`` where ``D = q²/4 + p³/27 > 0`` (one real
+    root ``u + v`` and the pair ``−(u + v)/2 ± i(√3/2)(u − v)``), with
+    ``u = ∛(−q/2 − sgn(q)√D)`` (the term without cancellation) and ``v = −p/(3u)``."""
     d = q * q / 4.0 + p**3 / 27.0
     one = d > 0
     sd = jnp.sqrt(jnp.where(one, d, 0.0))
     u = jnp.cbrt(-q / 2.0 - jnp.where(q < 0, -sd, sd))
     safe_u = jnp.where(u == 0, 1.0, u)
     v = jnp.where(u == 0, 0.0, -p / (3.0 * safe_u))  # u = 0 only where p = q = 0
+    return one, u, v
+
+
+def _eig3(m: Array, lead: bool = False) -> tuple[Array, Array, Array]:
+    """The eigenvalues of real 3×3 ``m`` as ``(λ₁, c, h)``, each ``(...)``: a real
+    eigenvalue ``λ₁`` (the largest, when all three are real) and the other two
+    ``c ± √h``, a complex pair ``c ± i√(−h)`` where ``h < 0``.
+
+    From :func:`_depressed`'s ``x³ + px + q``: where it has one real root, Cardano's
+    (:func:`_cardano`), so ``h = −¾(u − v)²``. Otherwise all three are real:
+    ``x_k = 2r cos(φ/3 − 2πk/3)``, ``r = √(−p/3)``, ``cos φ = −q/(2r³)``; ``x₀`` is the
+    largest and the other two are ``−x₀/2 ± √3 r sin(φ/3)``, so ``h = 3r² sin²(φ/3)``.
+    Neither form divides by a difference of eigenvalues: ``h`` keeps its relative
+    accuracy as a pair closes up."""
+    sigma, p, q = _depressed(m, lead)
+    one, u, v = _cardano(p, q)
     r2 = jnp.maximum(-p / 3.0, 0.0)
     r = jnp.sqrt(r2)
     safe_r = jnp.where(r == 0, 1.0, r)
@@ -259,9 +271,9 @@ def _eig3_pair(m: Array, lam1: Array, lead: bool = False) -> tuple[Array, Array,
 
 def _max_imag_eig3(m: Array, lead: bool = False) -> Array:
     """The largest ``|Im λ|`` over the eigenvalues of real 3×3 ``m``, ``(...)``: 0 when all
-    are real (:func:`_eig3`)."""
-    h = _eig3(m, lead)[2]
-    return jnp.sqrt(jnp.maximum(-h, 0.0))
+    are real, else ``(√3/2)|u − v|`` (:func:`_cardano`; no trigonometric branch)."""
+    one, u, v = _cardano(*_depressed(m, lead)[1:])
+    return jnp.where(one, (3.0**0.5 / 2.0) * jnp.abs(u - v), 0.0)
 
 
 @jax.custom_jvp
