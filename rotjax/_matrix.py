@@ -240,21 +240,18 @@ def _eig3_pair(m: Array, lam1: Array, lead: bool = False) -> tuple[Array, Array,
     def dot(a, b):
         return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
-    # w: the largest of the three cross products of the columns; u1: the longest column
-    crosses = [cross(cols[1], cols[2]), cross(cols[2], cols[0]), cross(cols[0], cols[1])]
-    norms = [dot(w, w) for w in crosses]
-    best01 = norms[0] >= norms[1]
-    w = [jnp.where(best01, a, b) for a, b in zip(crosses[0], crosses[1], strict=True)]
-    wn = jnp.where(best01, norms[0], norms[1])
-    best = norms[2] > wn
-    w = [jnp.where(best, a, b) for a, b in zip(crosses[2], w, strict=True)]
-    lens = [dot(c, c) for c in cols]
-    pick01 = lens[0] >= lens[1]
-    u1 = [jnp.where(pick01, a, b) for a, b in zip(cols[0], cols[1], strict=True)]
-    un = jnp.where(pick01, lens[0], lens[1])
-    pick = lens[2] > un
-    u1 = [jnp.where(pick, a, b) for a, b in zip(cols[2], u1, strict=True)]
-    un = jnp.where(pick, lens[2], un)
+    def longest(vectors):  # the longest of three vectors, and its squared length
+        lens = [dot(v, v) for v in vectors]
+        first = lens[0] >= lens[1]
+        v = [jnp.where(first, a, b) for a, b in zip(vectors[0], vectors[1], strict=True)]
+        n = jnp.where(first, lens[0], lens[1])
+        last = lens[2] > n
+        return ([jnp.where(last, a, b) for a, b in zip(vectors[2], v, strict=True)],
+                jnp.where(last, lens[2], n))
+
+    # w: the longest of the three cross products of the columns; u1: the longest column
+    w, _ = longest([cross(cols[1], cols[2]), cross(cols[2], cols[0]), cross(cols[0], cols[1])])
+    u1, un = longest(cols)
     u1 = [x / jnp.sqrt(jnp.where(un > 0, un, 1.0)) for x in u1]
     u2 = cross(w, u1)
     n2 = dot(u2, u2)
