@@ -60,41 +60,40 @@ def pytest_unconfigure(config: pytest.Config) -> None:
 
 
 # Every file, the heaviest first (their --durations sums on this machine, one local run
-# at c90a21d, 454 s of wall time): xdist's loadfile hands whole files to the workers in
-# this order (its own reordering, by the number of tests in a file, is switched off in
-# pytest_configure), so the last files to start are the shortest and neither worker
-# idles long at the end. A file not listed runs last.
+# at 7bd4f0e; test_affine.py has lost about 40 s since): xdist's loadfile hands whole files
+# to the workers in this order (its own reordering, by the number of tests in a file, is
+# switched off in pytest_configure), so the last files to start are the shortest and
+# neither worker idles long at the end. A file not listed runs last.
 _HEAVY_FIRST = (
-    "test_fit.py",  # 128 s
-    "test_affine.py",  # 82 s
-    "test_spline.py",  # 76 s
-    "test_derivatives.py",  # 69 s
-    "test_sharding.py",  # 66 s
-    "test_spline_derivatives.py",  # 63 s
-    "test_fuzz.py",  # 49 s
-    "test_conversions.py",  # 41 s
-    "test_blend.py",  # 37 s
-    "test_torque_minimal.py",  # 35 s
-    "test_interpolate.py",  # 26 s
-    "test_measure.py",  # 25 s
-    "test_dtypes.py",  # 23 s
-    "test_audit.py",  # 19 s
-    "test_dualquat.py",  # 18 s
-    "test_wahba.py",  # 17 s
-    "test_banded.py",  # 15 s
-    "test_quaternion.py",  # 14 s
-    "test_cli.py",  # 14 s
-    "test_examples.py",  # 11 s
+    "test_fit.py",  # 245 s
+    "test_affine.py",  # 148 s
+    "test_spline.py",  # 94 s
+    "test_derivatives.py",  # 84 s
+    "test_spline_derivatives.py",  # 80 s
+    "test_sharding.py",  # 76 s
+    "test_fuzz.py",  # 62 s
+    "test_blend.py",  # 48 s
+    "test_torque_minimal.py",  # 48 s
+    "test_conversions.py",  # 47 s
+    "test_measure.py",  # 46 s
+    "test_interpolate.py",  # 36 s
+    "test_audit.py",  # 31 s
+    "test_dtypes.py",  # 28 s
+    "test_banded.py",  # 22 s
+    "test_dualquat.py",  # 20 s
+    "test_cli.py",  # 20 s
+    "test_quaternion.py",  # 18 s
+    "test_wahba.py",  # 18 s
+    "test_neighborhood.py",  # 17 s
+    "test_examples.py",  # 13 s
     "test_torque_minimal_gradient.py",  # 11 s
-    "test_neighborhood.py",  # 10 s
     "test_losses.py",  # 6 s
-    "test_so3.py",  # 3 s
-    "test_checking.py",  # 3 s
-    "test_skeleton.py",  # 2 s
+    "test_so3.py",  # 5 s
+    "test_skeleton.py",  # 5 s
+    "test_checking.py",  # 4 s
     "test_data.py",  # 2 s
-    "test_counterexamples.py",  # 1 s
+    "test_counterexamples.py",  # 2 s
     "test_compile.py",  # 1 s
-    "test_matrix.py",  # 1 s
     "test_errors.py",  # 1 s
 )
 
