@@ -417,17 +417,16 @@ def _sqrtm_eig3(a: Array, eig: tuple[Array, Array, Array, Array]
     within 1e-14 of scipy's in float64, measured); :func:`_logm_dense`'s final check
     that ``e^L`` reproduces the input flags what such an error would spoil."""
     lam1, c, h, prod = eig
-    pos = jnp.maximum(prod, 0.0)
-    big = jnp.sqrt(pos)
+    big = jnp.sqrt(jnp.maximum(prod, 0.0))  # P
     cp = jnp.where(c >= 0, c + big, -h / jnp.where(big - c > 0, big - c, 1.0))
     ok = (lam1 > 0) & (prod > 0) & (cp > 0) & jnp.isfinite(cp)
-    one = jnp.ones_like(c)
+    # where not ok, the values of the identity (λ = 1 thrice): the root is the identity
     s1 = jnp.sqrt(jnp.where(ok, lam1, 1.0))
     ssum = jnp.sqrt(jnp.where(ok, 2.0 * cp, 4.0))
     big = jnp.where(ok, big, 1.0)
     q = jnp.where(ok, lam1, 1.0) + s1 * ssum + big
     eye = _eye_like(a, True)
-    d = jnp.where(ok, a, eye) - jnp.where(ok, c, one) * eye
+    d = jnp.where(ok, a, eye) - jnp.where(ok, c, 1.0) * eye
     hh = jnp.where(ok, h, 0.0)
     root = (d + jnp.where(ok, cp, 2.0) * eye - (_mm(d, d, True) - hh * eye) / q) / ssum
     return root, (s1, ssum / 2.0, hh / ssum**2, big), ok
@@ -450,47 +449,60 @@ def _settled(change: Array, prev: Array, tol: float, eps: float) -> Array:
     return (change <= tol) | ((change <= eps**0.5) & (change > 0.25 * prev))
 
 
-def _roots_db(a: Array, t: Array, start_ok: Array, theta: float, halve
-              ) -> tuple[Array, Array, Array, Array, Array]:
-    """The square roots of :func:`_logm_dense` for 4×4 ``a (4, 4, B)``: Denman–Beavers,
-    the first by the two-inverse form, the rest by the product form. Returns ``(x, u,
+def _root_loop(step, x, u, kk, near, good, state, theta: float, halve):
+    """Square roots of the masked batch ``x (n, n, B)`` (translations ``u``) until each is
+    within ``θ`` of the identity (``α₂``) or failed, at most :data:`_ROOTS`: ``step(x,
+    state, active) -> (root, state', ok)`` takes one root (``state``: whatever it carries
+    from root to root; the roots of inactive matrices are discarded). Returns ``(x, u,
     k, near, good)``: the last root, its translation, the number of roots, whether it is
     within ``θ`` of the identity, and whether every root existed."""
-    eye = _eye_like(a, True)
+    eye = _eye_like(x, True)
 
     def cond(carry):
-        k, x, u, kk, near, good = carry
+        k, x, u, kk, state, near, good = carry
         return (k < _ROOTS) & jnp.any(~near & good)
 
     def body(carry):
-        k, x, u, kk, near, good = carry
-        root, ok = _sqrtm_product(jnp.where(near | ~good, eye, x))
+        k, x, u, kk, state, near, good = carry
         active = ~near & good
+        root, new, ok = step(x, state, active)
         x = jnp.where(active, root, x)
+        state = jax.tree.map(lambda a, b: jnp.where(active, a, b), new, state)
         u = halve(x, u, active)
         kk = kk + active.astype(kk.dtype)
         good = good & (ok | ~active)
         near = near | (_alpha(x - eye) <= theta)
-        return k + 1, x, u, kk, near, good
+        return k + 1, x, u, kk, state, near, good
 
+    start = (0, x, u, kk, state, near, good)
+    _, x, u, kk, _, near, good = jax.lax.while_loop(cond, body, start)
+    return x, u, kk, near, good
+
+
+def _roots_db(a: Array, t: Array, start_ok: Array, theta: float, halve
+              ) -> tuple[Array, Array, Array, Array, Array]:
+    """The square roots of :func:`_logm_dense` for 4×4 ``a (4, 4, B)`` (returns as
+    :func:`_root_loop`): Denman–Beavers, the first by the two-inverse form (accurate near
+    eigenvalues at −1), the rest by the product form."""
+    eye = _eye_like(a, True)
     x0 = jnp.where(start_ok, a, eye)
     near0 = _alpha(x0 - eye) <= theta
-    # the first root by the two-inverse form (accurate near eigenvalues at −1), the rest
-    # by the product form
     root, ok1 = _sqrtm_db(jnp.where(near0, eye, x0))
     x1 = jnp.where(near0, x0, root)
-    u1 = halve(x1, t, ~near0)
-    good1 = start_ok & (ok1 | near0)
-    kk1 = (~near0).astype(jnp.int32)
     near1 = near0 | (_alpha(x1 - eye) <= theta)
-    _, x, u, kk, near, good = jax.lax.while_loop(cond, body, (0, x1, u1, kk1, near1, good1))
-    return x, u, kk, near, good
+
+    def step(x, state, active):  # inactive matrices as the identity: the iteration
+        root, ok = _sqrtm_product(jnp.where(active, x, eye))  # stops when the rest settle
+        return root, state, ok
+
+    return _root_loop(step, x1, halve(x1, t, ~near0), (~near0).astype(jnp.int32), near1,
+                      start_ok & (ok1 | near0), (), theta, halve)
 
 
 def _roots_eig3(a: Array, t: Array, start_ok: Array, theta: float, halve
                 ) -> tuple[Array, Array, Array, Array, Array]:
     """The square roots of :func:`_logm_dense` for 3×3 ``a (3, 3, B)`` (returns as
-    :func:`_roots_db`): in closed form (:func:`_sqrtm_eig3`), the eigenvalues solved
+    :func:`_root_loop`): in closed form (:func:`_sqrtm_eig3`), the eigenvalues solved
     once (:func:`rotjax._matrix._eig3`) and carried from root to root.
 
     Against ``scipy.linalg.logm`` (measured once, while writing it, on 2 000 sheared
@@ -507,41 +519,22 @@ def _roots_eig3(a: Array, t: Array, start_ok: Array, theta: float, halve
     eig0 = (lam1, jnp.where(plane, c2, c), jnp.where(plane, h2, h),
             jnp.where(plane, prod2, c * c - h))
     near0 = _alpha(x0 - eye) <= theta
-
-    def cond(carry):
-        k, x, u, kk, eig, near, good = carry
-        return (k < _ROOTS) & jnp.any(~near & good)
-
-    def body(carry):
-        k, x, u, kk, eig, near, good = carry
-        active = ~near & good
-        root, eig_new, ok = _sqrtm_eig3(x, eig)
-        x = jnp.where(active, root, x)
-        eig = tuple(jnp.where(active, e1, e0) for e1, e0 in zip(eig_new, eig, strict=True))
-        u = halve(x, u, active)
-        kk = kk + active.astype(kk.dtype)
-        good = good & (ok | ~active)
-        near = near | (_alpha(x - eye) <= theta)
-        return k + 1, x, u, kk, eig, near, good
-
     # The first root, polished by one Newton step ``Y ← ½(Y + Y⁻¹A)``: the closed form is
     # a polynomial in A, so the error from the pair's eigenvalues (h to eps/δ relative,
     # near a half turn by π − δ: what separates the pair) commutes with A and the step
-    # squares it (in float32 it left 6× the Denman–Beavers root's error at δ = 0.02).
-    # The later roots' eigenvalues no longer depend on h: the pair of the first root has
-    # ``h' = h/S² = (c − P)/2``.
+    # squares it (unpolished, in float32, the root had 6× the Denman–Beavers root's error
+    # at δ = 0.02). The later roots' eigenvalues no longer depend on h: the pair of the
+    # first root has ``h' = h/S² = (c − P)/2``.
     active = ~near0 & start_ok
     root, eig1, ok = _sqrtm_eig3(x0, eig0)
     inv, _, ok_inv = _safe_inverse(root, True)
     polished = 0.5 * (root + _mm(inv, x0, True))
     x1 = jnp.where(active & ok & ok_inv, polished, jnp.where(active, root, x0))
     eig1 = tuple(jnp.where(active, e1, e0) for e1, e0 in zip(eig1, eig0, strict=True))
-    u1 = halve(x1, t, active)
-    good1 = start_ok & (ok | ~active)
     near1 = near0 | (_alpha(x1 - eye) <= theta)
-    start = (0, x1, u1, active.astype(jnp.int32), eig1, near1, good1)
-    _, x, u, kk, _, near, good = jax.lax.while_loop(cond, body, start)
-    return x, u, kk, near, good
+    return _root_loop(lambda x, eig, _: _sqrtm_eig3(x, eig), x1, halve(x1, t, active),
+                      active.astype(jnp.int32), near1, start_ok & (ok | ~active), eig1,
+                      theta, halve)
 
 
 def _logm_dense(a: Array, t: Array | None = None) -> tuple[Array, Array]:
