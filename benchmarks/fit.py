@@ -11,30 +11,38 @@ objective.
   ``CumulativeBSpline`` with 3 % of the samples replaced by random rotations, for each loss.
 - **mocap**: every joint's local rotations of each CMU clip (31 joints, ~1 000 frames at
   120 Hz, from ``$ROTJAX_MOCAP_DIR`` or ``../shared/data/mocap``), all 31 tracks in one
-  call, ``CumulativeBSpline`` with breakpoints every 0.1 s, ``loss="cauchy"``, σ = 0.01:
-  compile (first call − second), time after compile, converged tracks, per-joint RMS
+  call, ``CumulativeBSpline`` with breakpoints every 0.1 s, σ = 0.01, for both robust
+  losses (``"huber"``, ``"cauchy"``), on one device and with the tracks sharded over every
+  device (``--cpu-devices``, default one per core; the tracks padded to a multiple of the
+  device count by repeating the first, whose extra fit is in the time): compile (first
+  call − second), time after compile, steps (all tracks), converged tracks, per-joint RMS
   residual (median, largest).
-- **adam**: the same objective (the first clip, ``loss="cauchy"``, on the same tangent
+- **adam**: the same objective (the first clip, each robust loss, on the same tangent
   parameters, ``rotjax.fit``'s residuals) minimized by Adam (lr 1e-3, jitted, 100 steps a
-  call) until it is within 1e-3 relative of Levenberg–Marquardt's objective, or
-  ``--adam-steps`` steps; steps and seconds to get there.
+  call, one device) until it is within 1e-3 relative of Levenberg–Marquardt's objective,
+  or ``--adam-steps`` steps; steps and seconds to get there, against Levenberg–Marquardt
+  on one device.
 
 Run: ``python -m benchmarks.fit`` (a few minutes here), ``--quick`` for a 3 s synthetic
-track and no Adam.
+track, the first clip only and no Adam.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.sharding import NamedSharding
+from jax.sharding import PartitionSpec as P
 
 import rotjax
 from benchmarks._timing import first_call, machine_description
 from rotjax import spline as S
+from rotjax._compile import _backend_started
 from rotjax._data import MOCAP_CLIPS, mocap_dir, read_bvh_rotations
 from rotjax.fit import _fit, _Problem, _start_keys, fit_spline
 
@@ -99,41 +107,62 @@ def _clip(path):
     return ts, rots
 
 
-def mocap(adam_steps: int) -> None:
+def _sharded(rots: np.ndarray) -> tuple[jax.Array, int]:
+    """The tracks ``(B, F, 4)`` padded to a multiple of the device count (the first track
+    repeated) and sharded over every device; and the device count."""
+    devices = jax.devices()
+    n = len(devices)
+    pad = (-rots.shape[0]) % n
+    x = np.concatenate([rots, np.repeat(rots[:1], pad, axis=0)]) if pad else rots
+    mesh = jax.make_mesh((n,), ("tracks",), devices=devices)
+    return jax.device_put(x, NamedSharding(mesh, P("tracks"))), n
+
+
+def mocap(adam_steps: int, clips: tuple[str, ...] = MOCAP_CLIPS) -> None:
     d = mocap_dir()
-    if not all((d / c).is_file() for c in MOCAP_CLIPS):
+    if not all((d / c).is_file() for c in clips):
         print(f"\nmocap: skipped, clips not found in {d}")
         return
     print("\nmocap: every joint of a clip in one call, CumulativeBSpline, breakpoints every "
-          "0.1 s, loss='cauchy', σ = 0.01 rad, float32")
-    print(f"{'clip':<22} {'tracks':>6} {'frames':>6} {'compile s':>10} {'solve s':>8} "
-          f"{'converged':>10} {'median rms':>11} {'max rms':>8}")
+          "0.1 s, σ = 0.01 rad, float32; on one device, and sharded over "
+          f"{len(jax.devices())} (one device a core)")
+    print(f"{'clip':<22} {'loss':<7} {'dev':>3} {'tracks':>6} {'frames':>6} "
+          f"{'compile s':>10} {'solve s':>8} {'steps':>6} {'converged':>10} "
+          f"{'median rms':>11} {'max rms':>8}")
     first = None
-    for clip in MOCAP_CLIPS:
+    for clip in clips:
         ts, rots = _clip(d / clip)
         b = np.arange(0, ts[-1] + 1e-9, 0.1)
         if b[-1] < ts[-1]:
             b = np.append(b, ts[-1])
         kn = np.asarray(S.CumulativeBSpline.times_for(b))
-        comp, run, res = first_call(
-            lambda kn=kn, ts=ts, rots=rots: fit_spline(S.CumulativeBSpline, kn, ts, rots,
-                                                       sigma=0.01, loss="cauchy"))
-        rms = np.asarray(res.rms)
-        print(f"{clip:<22} {rots.shape[0]:6d} {rots.shape[1]:6d} {comp:10.1f} {run:8.2f} "
-              f"{int(np.sum(res.converged)):>5d}/{rots.shape[0]:<4d} {np.median(rms):11.4f} "
-              f"{rms.max():8.3f}")
+        sharded, ndev = _sharded(rots)
+        runs = [(1, rots)] + ([(ndev, sharded)] if ndev > 1 else [])
+        for loss in ("huber", "cauchy"):
+            for dev, x in runs:
+                comp, run, res = first_call(
+                    lambda kn=kn, ts=ts, x=x, loss=loss: fit_spline(
+                        S.CumulativeBSpline, kn, ts, x, sigma=0.01, loss=loss))
+                b_ = rots.shape[0]
+                rms = np.asarray(res.rms)[:b_]
+                ok = int(np.sum(np.asarray(res.converged)[:b_]))
+                steps = int(np.sum(np.asarray(res.num_steps)))
+                print(f"{clip:<22} {loss:<7} {dev:3d} {b_:6d} {rots.shape[1]:6d} "
+                      f"{comp:10.1f} {run:8.2f} {steps:6d} {ok:>5d}/{b_:<4d} "
+                      f"{np.median(rms):11.4f} {rms.max():8.3f}")
         if first is None:
             first = (kn, ts, rots)
     if adam_steps:
-        adam(*first, adam_steps)
+        for loss in ("huber", "cauchy"):
+            adam(*first, adam_steps, loss)
 
 
-def adam(kn, ts, rots, max_steps: int) -> None:
-    """LM against Adam on the same parameters and residuals (the Cauchy loss), the first
-    clip."""
+def adam(kn, ts, rots, max_steps: int, loss: str) -> None:
+    """LM against Adam on the same parameters and residuals (``loss``), the first clip,
+    both on one device."""
     kn, ts, rots = (jnp.asarray(x) for x in (kn, ts, rots))
     problem = _Problem(kind=S.CumulativeBSpline, options={}, knots=kn, sample_times=ts,
-                       gyro_times=None, quad_times=None, quad_weights=None, loss="cauchy")
+                       gyro_times=None, quad_times=None, quad_weights=None, loss=loss)
     n, t = rots.shape[:2]
     w = jnp.ones((n, t))
     sig = jnp.asarray(0.01, jnp.float32)
@@ -181,7 +210,7 @@ def adam(kn, ts, rots, max_steps: int) -> None:
         elapsed += time.perf_counter() - start
         steps += 100
         reached = float(objective(state[0])) <= target
-    print(f"\nadam against Levenberg–Marquardt, the first clip, Cauchy loss ({n} tracks):")
+    print(f"\nadam against Levenberg–Marquardt, the first clip, loss={loss!r} ({n} tracks):")
     print(f"  LM: objective {float(jnp.sum(lm_obj)):.1f}, {lm_time:.2f} s after a "
           f"{lm_comp:.1f} s compile (to convergence, or 128 steps)")
     for cap in (16, 32):
@@ -205,15 +234,23 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--duration", type=float, default=10.0)
     parser.add_argument("--adam-steps", type=int, default=20000)
     parser.add_argument("--adam-only", action="store_true")
+    parser.add_argument("--cpu-devices", type=int, default=None, metavar="N",
+                        help="on CPU, split the host into N JAX devices for the sharded "
+                        "mocap rows (jax_num_cpu_devices; default one per core)")
     parser.add_argument("--classes", nargs="+", metavar="CLASS",
                         choices=[c.__name__ for c in S.SPLINES],
                         help="the synthetic table for these classes only (the outlier "
                         "table runs when CumulativeBSpline is among them), and no mocap")
     args = parser.parse_args(argv)
+    cpu = args.cpu_devices if args.cpu_devices is not None else os.cpu_count() or 1
+    if not _backend_started():  # read once, when the backend starts
+        jax.config.update("jax_num_cpu_devices", cpu)
     if args.adam_only:
         ts, rots = _clip(mocap_dir() / MOCAP_CLIPS[0])
         b = np.append(np.arange(0, ts[-1], 0.1), ts[-1])
-        adam(np.asarray(S.CumulativeBSpline.times_for(b)), ts, rots, args.adam_steps)
+        for loss in ("huber", "cauchy"):
+            adam(np.asarray(S.CumulativeBSpline.times_for(b)), ts, rots, args.adam_steps,
+                 loss)
         return
     for line in machine_description():
         print(line)
@@ -222,7 +259,7 @@ def main(argv: list[str] | None = None) -> None:
         synthetic(duration, tuple(c for c in S.SPLINES if c.__name__ in args.classes))
         return
     synthetic(duration)
-    mocap(0 if args.quick else args.adam_steps)
+    mocap(0 if args.quick else args.adam_steps, MOCAP_CLIPS[:1] if args.quick else MOCAP_CLIPS)
 
 
 if __name__ == "__main__":

@@ -86,6 +86,7 @@ from rotjax._banded import BlockBanded, SymmetricImplicitAdjoint
 from rotjax._compile import solver_jit
 from rotjax._lie import _exp, _log
 from rotjax._quat import _conj, _mul, _normalize
+from rotjax._sharding import map_tracks
 from rotjax.spline._base import AbstractSpline
 
 __all__ = ["fit_spline", "FitResult", "LOSSES"]
@@ -399,7 +400,17 @@ def _inner_options(cls: type, options: dict) -> dict:
 @solver_jit
 def _fit(problem: _Problem, samples, weights, rates, sigma, gyro_sigma, smoothing, max_steps):
     """Every track ``(N, …)`` fitted in one compiled solve, one track after another:
-    ``(keys (N, K, 4), converged, num_steps, residuals (N, T, 3), objective)``."""
+    ``(keys (N, K, 4), converged, num_steps, residuals (N, T, 3), objective)``. Tracks
+    sharded over explicit mesh axes are fitted per device, each device its own tracks
+    (:func:`rotjax._sharding.map_tracks`): the parallel schedule, with no communication."""
+    return map_tracks(
+        lambda s, w, r, *scales: _fit_tracks(problem, s, w, r, *scales, max_steps),
+        (samples, weights, rates), (sigma, gyro_sigma, smoothing), 1)
+
+
+def _fit_tracks(problem: _Problem, samples, weights, rates, sigma, gyro_sigma, smoothing,
+                max_steps):
+    """:func:`_fit` on one device's tracks."""
     base = _start_keys(problem.knots, problem.sample_times, samples, weights)
     k = problem.knots.shape[0]
     dtype = samples.dtype
@@ -505,7 +516,10 @@ def fit_spline(
       time; the spline's ``times``.
     * ``samples (..., T, 4)``: one track per leading index, all fitted in one compiled
       call (the tracks solved one after another), each with its own flags; any norm, any
-      sign.
+      sign. Samples sharded over their leading axis on explicit mesh axes
+      (``jax.device_put(samples, NamedSharding(mesh, P("tracks")))``, e.g. one CPU device
+      per core with ``jax_num_cpu_devices``) are fitted per device, each device its own
+      tracks, and the result comes back sharded alike.
     * ``sigma``: the orientation noise scale in radians (residuals are divided by it);
       ``loss``: ``"l2"``, ``"huber"`` or ``"cauchy"``; ``weights``: ``(..., T)`` or
       ``(T,)``, non-negative, default ones.

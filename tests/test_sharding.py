@@ -3,7 +3,8 @@
 keys, sampled at sharded times or one time per sharded track, give the unsharded
 results and keep the sharding, on 8 host devices in a subprocess
 (the device count is fixed when JAX starts). The solvers (``C2Spline``'s Newton, the
-torque-minimal spline's) run per device on their own tracks."""
+torque-minimal spline's, :func:`rotjax.fit.fit_spline`'s) run per device on their own
+tracks."""
 
 from __future__ import annotations
 
@@ -83,6 +84,22 @@ SCRIPT = textwrap.dedent(
     assert float(jnp.max(jnp.abs(want(ts) - got(ts)))) < 1e-12
     assert got(ts).sharding.spec[0] == "c"
     done.append("torque_minimal_spline")
+    # fit_spline on sharded tracks (each device fits its own, map_tracks): exact samples
+    # of 8 known CumulativeBSpline tracks are fitted back to them, and the fit stays sharded
+    from rotjax.fit import fit_spline
+    kt = sp.CumulativeBSpline.times_for(np.linspace(0.0, 3.0, 5))  # 7 control points
+    turns = rj.exp(0.3 * jax.random.normal(jax.random.key(3), (8, 6, 3), jnp.float64))
+    ctrl = [rj.random(jax.random.key(4), (8,))]
+    for i in range(6):
+        ctrl.append(rj.multiply(ctrl[-1], turns[:, i]))
+    truth = sp.CumulativeBSpline(kt, jnp.stack(ctrl, axis=1))
+    st = jnp.linspace(0.0, 3.0, 40)
+    fit = fit_spline(sp.CumulativeBSpline, kt, st, shard(truth(st)), sigma=0.01)
+    assert bool(jnp.all(fit.converged)), fit.converged
+    assert fit.spline.keys.sharding.spec[0] == "c", fit.spline.keys.sharding
+    err = rj.angle(rj.multiply(rj.conjugate(fit.spline(st)), truth(st)))
+    assert float(jnp.max(err)) < 1e-8, float(jnp.max(err))
+    done.append("fit_spline")
     # auto mesh axes: XLA's propagation shards the solve (no per-device map needed)
     auto = jax.make_mesh((8,), ("c",), axis_types=(jax.sharding.AxisType.Auto,))
     got = sp.C2Spline(times, jax.device_put(keys, NamedSharding(auto, P("c"))))
@@ -100,7 +117,8 @@ def test_sharded_forward_kinematics_and_splines():
                          text=True, timeout=600)
     assert run.returncode == 0, run.stderr[-3000:]
     assert run.stdout.split()[0] == "ok"
-    assert run.stdout.split()[1:] == [c.__name__ for c in sp.SPLINES] + ["torque_minimal_spline"]
+    assert run.stdout.split()[1:] == [c.__name__ for c in sp.SPLINES] + ["torque_minimal_spline",
+                                                                   "fit_spline"]
 
 
 CROWD = textwrap.dedent(
