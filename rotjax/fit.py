@@ -20,7 +20,14 @@ loss of Black and Anandan 1996; both with the transition at ``|r| = 1``, one ``s
 enter the least-squares solver as the rescaled residual ``r̃ = r √(ρ(s)/s)``, so that
 ``|r̃|² = ρ(s)`` exactly (Triggs, McLauchlan, Hartley and Fitzgibbon, "Bundle adjustment —
 a modern synthesis", 2000, §4.3: the robustified residual; Gauss–Newton on it is the
-square-root form of iteratively reweighted least squares). The smoothing integral is a
+square-root form of iteratively reweighted least squares). Along the residual no
+least-squares form does better near the optimum: with ``|f|² = ρ`` and the true gradient
+``ρ'√s`` there, a Gauss–Newton model ``½|f + AΔ|² ≥ 0`` needs a curvature of at least
+``ρ'² s/ρ`` in that direction (its minimum ``½ρ − g²/(2c)`` is not negative), which is
+what this form has, while the objective's own is ``ρ' + 2sρ''`` (0 for Huber beyond
+``|r| = 1``, negative for Cauchy); hence the linear convergence of robust fits whose
+residuals sit in the tail (README, "Fitting splines to data", for the measured
+alternatives). The smoothing integral is a
 three-point Gauss–Legendre rule on every segment (exact for the squared acceleration of a
 cubic-like segment up to degree 5 in its parameter).
 
