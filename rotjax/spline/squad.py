@@ -62,8 +62,13 @@ class Squad(AbstractSpline):
         u = self._local(idx, t)
         q = jnp.take(self.keys, idx, axis=-2)
         s = jnp.take(self.inner, idx, axis=-2)
-        a = _mul(q, _exp(_scale(jnp.take(self.arcs, idx, axis=-2), u)))
-        b = _mul(s, _exp(_scale(jnp.take(self.inner_arcs, idx, axis=-2), u)))
+        # The two outer slerps' exponentials in one call (as CumulativeBSpline's three):
+        # one copy of the exponential's code in the program instead of two.
+        arcs = jnp.stack([jnp.take(self.arcs, idx, axis=-2),
+                          jnp.take(self.inner_arcs, idx, axis=-2)], axis=-2)  # (..., T, 2, 3)
+        e = _exp(arcs * u[:, None, None])
+        a = _mul(q, e[..., 0, :])
+        b = _mul(s, e[..., 1, :])
         w = 2.0 * u * (1.0 - u)
         return _mul(a, _exp(_scale(_log(_mul(_conj(a), b)), w)))
 
