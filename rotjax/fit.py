@@ -69,6 +69,7 @@ the global classes; the Hessian tagged symmetric,
 
 from __future__ import annotations
 
+import functools
 import inspect
 import operator as _operator
 
@@ -78,6 +79,7 @@ import jax.numpy as jnp
 import lineax as lx
 import numpy as np
 import optimistix as optx
+from jax.custom_derivatives import SymbolicZero
 
 from rotjax import _banded
 from rotjax._arrays import (
@@ -91,10 +93,11 @@ from rotjax._arrays import (
 )
 from rotjax._banded import BlockBanded, SymmetricImplicitAdjoint
 from rotjax._compile import solver_jit
-from rotjax._lie import _exp, _log
+from rotjax._lie import _exp, _jacobian, _log
 from rotjax._quat import _conj, _mul, _normalize
 from rotjax._sharding import map_tracks
 from rotjax.spline._base import AbstractSpline
+from rotjax.spline.cumulative import CumulativeBSpline
 
 __all__ = ["fit_spline", "FitResult", "LOSSES"]
 
@@ -198,7 +201,7 @@ class _Problem(eqx.Module):
 
     def orientation(self, spline: AbstractSpline, samples: Array) -> Array:
         """``log(q(t_i)* ⊗ s_i)`` ``(..., T, 3)``, radians."""
-        return _log(_mul(_conj(spline(self.sample_times)), samples))
+        return _orientation(spline, self.sample_times, samples)
 
     def windows(self, k: int, width: int) -> Array:
         """The first key of every residual row's window of ``width`` keys ``(R,)``, in
@@ -224,11 +227,14 @@ class _Problem(eqx.Module):
     def residuals(self, delta: Array, args) -> Array:
         base, samples, sqrt_w, rates, sigma, gyro_sigma, smoothing = args
         spline = self.spline(_mul(base, _exp(delta)))
+        if hasattr(self.kind, "_control_jacobian") and not self.options:
+            res = _cumulative_orientation(delta, base, self.knots, self.sample_times, samples)
+        else:
+            res = self.orientation(spline, samples)
         # Every part times sigma, so that the solver's residuals are in radians (its
         # tolerances are then in radians for both the keys and the residuals, whatever
         # sigma); the minimizer is that of E.
-        parts = [sigma * _robust(self.orientation(spline, samples) / sigma, self.loss)
-                 * sqrt_w[:, None]]
+        parts = [sigma * _robust(res / sigma, self.loss) * sqrt_w[:, None]]
         if self.gyro_times is not None:
             parts.append((spline.angular_velocity(self.gyro_times) - rates)
                          * (sigma / gyro_sigma))
@@ -236,6 +242,48 @@ class _Problem(eqx.Module):
             acc = spline.angular_acceleration(self.quad_times)
             parts.append(acc * (sigma * jnp.sqrt(smoothing * self.quad_weights))[:, None])
         return jnp.concatenate(parts, axis=0)
+
+
+def _orientation(spline: AbstractSpline, times: Array, samples: Array) -> Array:
+    return _log(_mul(_conj(spline(times)), samples))
+
+
+def _plain_cumulative(delta, base, knots, times, samples):
+    return _orientation(CumulativeBSpline(knots, _mul(base, _exp(delta))), times, samples)
+
+
+@jax.custom_jvp
+def _cumulative_orientation(delta, base, knots, times, samples):
+    """The orientation residuals ``r (T, 3)`` of a ``CumulativeBSpline`` with control
+    points ``base ⊗ exp(delta)``, whose derivative in ``delta`` is formed from the
+    curve's control-point Jacobian (:meth:`CumulativeBSpline._control_jacobian`) instead
+    of forward mode through its three exponentials a sample: the fit's colouring reads
+    12 columns, and this makes each a sum of ``3 × 3`` products. With ``q → q ⊗ exp(ε)``,
+    ``log(exp(−ε) exp(r)) = r − J_l(r)⁻¹ ε`` to first order, and ``ε = Σ_a C_a J_r(δ_a)
+    dδ_a`` (``base ⊗ exp(δ + dδ) = base ⊗ exp(δ) ⊗ exp(J_r(δ) dδ)``). The derivative in
+    the other arguments is forward mode."""
+    return _plain_cumulative(delta, base, knots, times, samples)
+
+
+@functools.partial(_cumulative_orientation.defjvp, symbolic_zeros=True)
+def _cumulative_orientation_jvp(primals, tangents):
+    delta, base, knots, times, samples = primals
+    d_delta, *rest = tangents
+    spline = CumulativeBSpline(knots, _mul(base, _exp(delta)))
+    res = _orientation(spline, times, samples)
+    out = jnp.zeros_like(res)
+    if not isinstance(d_delta, SymbolicZero):
+        idx, c = spline._control_jacobian(times)  # (T,), (T, 4, 3, 3)
+        eps_keys = jnp.einsum("kij,kj->ki", _jacobian(delta, False, -1.0), d_delta)
+        win = jnp.take(eps_keys, idx[:, None] + np.arange(4), axis=0)  # (T, 4, 3)
+        eps = jnp.einsum("taij,taj->ti", c, win)
+        out = out - jnp.einsum("tij,tj->ti", _jacobian(res, True, 1.0), eps)
+    if not all(isinstance(r, SymbolicZero) for r in rest):
+        zeros = [jnp.zeros_like(p) if isinstance(r, SymbolicZero) else r
+                 for p, r in zip(primals[1:], rest, strict=True)]
+        out = out + jax.jvp(lambda *a: _plain_cumulative(delta, *a), primals[1:],
+                            tuple(zeros))[1]
+    return res, out
 
 
 def _cap(sqrt_mu: Array) -> Array:

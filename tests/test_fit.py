@@ -317,3 +317,40 @@ def test_a_step_that_leaves_the_objective_within_rounding_is_accepted():
     assert not bool(accept) and float(size) < float(state.step_size)
     size, accept, _, _ = step(1.0 - 1e-3)  # the predicted fall: accepted (and grown)
     assert bool(accept) and float(size) > float(state.step_size)
+
+
+def test_cumulative_orientation_derivatives_match_forward_mode(x64):
+    """The fit's CumulativeBSpline residuals with their control-point Jacobian (a custom
+    JVP) against forward mode through the spline: the Jacobian in the increments (at
+    zero and away from it) and in the samples, and the Hessian of the squared residuals
+    (what the implicit adjoint differentiates), with one sample a half turn off the
+    curve and consecutive control points up to about 100° apart."""
+    from rotjax.fit import _cumulative_orientation, _plain_cumulative
+
+    kt = jnp.asarray(S.CumulativeBSpline.times_for(np.linspace(0.0, 2.0, 5)))
+    k = kt.shape[0]
+    rng = np.random.default_rng(5)
+    base = [np.array([1.0, 0, 0, 0])]
+    for step in rng.normal(size=(k - 1, 3)) * 0.9:
+        base.append(np.asarray(rotjax.multiply(base[-1], rotjax.exp(step))))
+    base = jnp.asarray(np.stack(base))
+    ts = jnp.linspace(0.0, 2.0, 17)
+    curve = S.CumulativeBSpline(kt, base)(ts)
+    flip = np.zeros((17, 3))
+    flip[5] = [np.pi - 1e-6, 0.0, 0.0]  # a glitch: a half turn off the curve
+    noise = flip + rng.normal(size=(17, 3)) * 0.05
+    samples = rotjax.multiply(curve, rotjax.exp(jnp.asarray(noise)))
+    for delta in (jnp.zeros((k, 3)), jnp.asarray(rng.normal(size=(k, 3)) * 0.2)):
+        got = jax.jacfwd(_cumulative_orientation)(delta, base, kt, ts, samples)
+        want = jax.jacfwd(_plain_cumulative)(delta, base, kt, ts, samples)
+        np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-9, atol=1e-11)
+        got = jax.jacfwd(_cumulative_orientation, 4)(delta, base, kt, ts, samples)
+        want = jax.jacfwd(_plain_cumulative, 4)(delta, base, kt, ts, samples)
+        np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-9, atol=1e-11)
+
+        def sq(f):
+            return lambda d: jnp.sum(f(d, base, kt, ts, samples) ** 2)
+
+        got = jax.hessian(sq(_cumulative_orientation))(delta)
+        want = jax.hessian(sq(_plain_cumulative))(delta)
+        np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-8, atol=1e-9)

@@ -521,3 +521,32 @@ def test_bad_options_raise():
         s(np.zeros((2, 2)))
     with pytest.raises(ValueError, match="frame: expected"):
         s.angular_velocity(0.5, frame="world")
+
+
+def test_cumulative_control_jacobian_matches_forward_mode(x64):
+    """``CumulativeBSpline._control_jacobian`` (the body-frame motion of the curve with
+    its segment's four control points) against forward mode through the spline, on
+    uneven knots with consecutive control points up to about 100° apart: the blocks agree
+    and no other control point moves the curve."""
+    kt = CumulativeBSpline.times_for(np.array([0.0, 0.4, 1.5, 1.7, 3.0]))
+    k = kt.shape[0]
+    rng = np.random.default_rng(1)
+    keys = [np.asarray(rj.random(jax.random.key(0), ()))]
+    for step in rng.normal(size=(k - 1, 3)) * 0.9:
+        keys.append(np.asarray(rj.multiply(keys[-1], rj.exp(step))))
+    keys = jnp.asarray(np.stack(keys))
+    ts = jnp.linspace(0.0, 3.0, 31)
+    spline = CumulativeBSpline(kt, keys)
+    q0 = spline(ts)
+    from rotjax._lie import _exp, _log
+    from rotjax._quat import _conj, _mul
+
+    def moved(eps):  # the curve's body-frame motion when q_j -> q_j exp(eps_j)
+        return _log(_mul(_conj(q0), CumulativeBSpline(kt, _mul(keys, _exp(eps)))(ts)))
+
+    jac = np.asarray(jax.jacfwd(moved)(jnp.zeros((k, 3))))  # (T, 3, K, 3)
+    idx, c = spline._control_jacobian(ts)
+    rows = np.arange(ts.shape[0])
+    window = np.stack([jac[rows, :, np.asarray(idx) + a, :] for a in range(4)], axis=1)
+    np.testing.assert_allclose(np.asarray(c), window, rtol=1e-10, atol=1e-12)
+    assert np.abs(jac).sum() == pytest.approx(np.abs(window).sum(), abs=1e-12)

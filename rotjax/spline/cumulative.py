@@ -7,9 +7,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from rotjax._arrays import Array, ArrayLike
-from rotjax._lie import _exp, _log
+from rotjax._lie import _exp, _jacobian, _log
+from rotjax._matrix import _mm
 from rotjax._neighbors import _unflip
-from rotjax._quat import _conj, _mul
+from rotjax._quat import _conj, _mul, _rotate
 from rotjax.spline._base import AbstractSpline, check_knots, horner
 
 __all__ = ["CumulativeBSpline"]
@@ -131,6 +132,50 @@ class CumulativeBSpline(AbstractSpline):
         for c in range(3):
             q = _mul(q, e[..., c, :])
         return q
+
+
+    def _control_jacobian(self, t: Array) -> tuple[Array, Array]:
+        """``(idx (T,), C (..., T, 4, 3, 3))``: how the curve at ``t (T,)`` moves with its
+        segment's control points ``idx … idx + 3``, in body frames. A control point moved
+        as ``q_j → q_j ⊗ exp(ε_j)`` moves the curve as ``q(t) → q(t) ⊗ exp(ε)`` with, to
+        first order, ``ε = Σ_a C_a ε_{idx + a}``.
+
+        Derivation (the body-frame form of Sommer, Usenko, Schubert, Demmel and Cremers,
+        "Efficient derivative computation for cumulative B-splines on Lie groups", CVPR
+        2020). On the segment, ``q = q_s ⊗ e_0 ⊗ e_1 ⊗ e_2`` with ``e_c = exp(v_c)``,
+        ``v_c = B̃_c ω_{s+c}`` and ``ω_i = log(q_i* ⊗ q_{i+1})``. With the right Jacobian
+        ``J_r`` (``exp(v + dv) = exp(v) ⊗ exp(J_r(v) dv)``) and ``R(·)`` the rotation
+        matrix, ``ε = R(e_0 e_1 e_2)ᵀ ε_s + Σ_c R(e_{c+1} ⋯ e_2)ᵀ J_r(v_c) B̃_c dω_c``, and
+        ``log(exp(−ε_i) exp(ω_i) exp(ε_{i+1}))`` gives ``dω_i = J_r(ω_i)⁻¹ ε_{i+1} −
+        J_l(ω_i)⁻¹ ε_i``. Collecting the terms of each ``ε_{s+a}``, with ``A_c =
+        R(e_{c+1} ⋯ e_2)ᵀ J_r(v_c) B̃_c``: ``C_0 = R(e_0 e_1 e_2)ᵀ − A_0 J_l(ω_s)⁻¹``,
+        ``C_a = A_{a−1} J_r(ω_{s+a−1})⁻¹ − A_a J_l(ω_{s+a})⁻¹`` for ``a = 1, 2``, and
+        ``C_3 = A_2 J_r(ω_{s+2})⁻¹``. Valid where the increments are continuous in the
+        control points (not across the half turn where consecutive ones flip sign)."""
+        idx = self.segment_index(t)
+        bt = horner(self.basis[idx], self._local(idx, t))  # (T, 3)
+        w = jnp.take(self.increments, idx[:, None] + np.arange(3), axis=-2)  # (..., T, 3, 3)
+        v = w * bt[:, :, None]
+        e = _exp(v)
+        tail = [None, _mul(e[..., 1, :], e[..., 2, :]), e[..., 2, :]]  # e_{c+1} ⋯ e_2
+        whole = _mul(e[..., 0, :], tail[1])
+        jr = _jacobian(v, False, -1.0)  # J_r(v_c) (..., T, 3, 3, 3)
+
+        def rot_t(q, m):  # R(q)ᵀ m, column by column
+            return jnp.swapaxes(_rotate(_conj(q)[..., None, :], jnp.swapaxes(m, -1, -2)),
+                                -1, -2)
+
+        a = [rot_t(tail[1], jr[..., 0, :, :]), rot_t(tail[2], jr[..., 1, :, :]),
+             jr[..., 2, :, :]]
+        a = [a_c * bt[:, c, None, None] for c, a_c in enumerate(a)]
+        jri = _jacobian(w, True, -1.0)  # J_r(ω)⁻¹ (..., T, 3, 3, 3)
+        jli = _jacobian(w, True, 1.0)  # J_l(ω)⁻¹
+        eye = jnp.broadcast_to(jnp.eye(3, dtype=v.dtype), a[0].shape)
+        c = [rot_t(whole, eye) - _mm(a[0], jli[..., 0, :, :]),
+             _mm(a[0], jri[..., 0, :, :]) - _mm(a[1], jli[..., 1, :, :]),
+             _mm(a[1], jri[..., 1, :, :]) - _mm(a[2], jli[..., 2, :, :]),
+             _mm(a[2], jri[..., 2, :, :])]
+        return idx, jnp.stack(c, axis=-3)
 
 
 @jax.jit
