@@ -44,7 +44,7 @@ from benchmarks._timing import first_call, machine_description
 from rotjax import spline as S
 from rotjax._compile import _backend_started
 from rotjax._data import MOCAP_CLIPS, mocap_dir, read_bvh_rotations
-from rotjax.fit import _fit, _Problem, _start_keys, fit_spline
+from rotjax.fit import _fit, _orientation, _Problem, _robust, _start_keys, fit_spline
 
 SIGMA = 0.02
 
@@ -176,9 +176,12 @@ def adam(kn, ts, rots, max_steps: int, loss: str) -> None:
     base = _start_keys(kn, ts, rots, w)
 
     def objective(delta):
+        # the objective as a user writes it (autodiff through the spline: not the fit's
+        # residuals, whose derivative goes through the curve's control-point Jacobian)
         def one(d, b, s):
-            r = problem.residuals(d, (b, s, jnp.ones(t), jnp.zeros((0, 3)), sig, sig, zero))
-            return jnp.sum((r / sig) ** 2)
+            spline = S.CumulativeBSpline(kn, rotjax.multiply(b, rotjax.exp(d)))
+            r = _robust(_orientation(spline, ts, s) / sig, loss)
+            return jnp.sum(r**2)
 
         return jnp.sum(jax.vmap(one)(delta, base, rots))
 

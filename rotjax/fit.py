@@ -51,7 +51,10 @@ equations ``(JᵀJ + μI) Δ = −Jᵀr``. A sample touches only the keys of its
 :class:`_WindowedNormal` reads ``J`` by colouring with ``key_support · 3`` forward-mode
 products, sums the band and ``Jᵀr`` from each row's window of keys, and factors it by
 the block-banded LU of :mod:`rotjax._banded`, ``O(K)`` a step; no Jacobian of all
-samples × all keys is formed, and no reverse-mode pass (see its docstring for why). The
+samples × all keys is formed, and no reverse-mode pass (see its docstring for why). For
+``CumulativeBSpline`` those products go through the curve's control-point Jacobian in
+closed form (:func:`_cumulative_orientation`, a custom JVP), not through its three
+exponentials a sample. The
 globally coupled classes (``C2Spline``, ``QuaternionCubic``, ``ExpMapSpline``: every key
 moves every segment through a tridiagonal solve, with influence decaying like ``(2 −
 √3)^d ≈ 0.27^d`` over ``d`` knots) read ``J`` the same way with a window of ``w = 8``
