@@ -230,7 +230,7 @@ class _Problem(eqx.Module):
     def residuals(self, delta: Array, args) -> Array:
         base, samples, sqrt_w, rates, sigma, gyro_sigma, smoothing = args
         spline = self.spline(_mul(base, _exp(delta)))
-        if hasattr(self.kind, "_control_jacobian") and not self.options:
+        if self.kind is CumulativeBSpline:  # its derivative in closed form (exactly it)
             res = _cumulative_orientation(delta, base, self.knots, self.sample_times, samples)
         else:
             res = self.orientation(spline, samples)
