@@ -18,10 +18,10 @@ objective.
   call − second), time after compile, steps (all tracks), converged tracks, per-joint RMS
   residual (median, largest).
 - **adam**: the same objective (the first clip, each robust loss, on the same tangent
-  parameters, ``rotjax.fit``'s residuals) minimized by Adam (lr 1e-3, jitted, 100 steps a
-  call, one device) until it is within 1e-3 relative of Levenberg–Marquardt's objective,
-  or ``--adam-steps`` steps; steps and seconds to get there, against Levenberg–Marquardt
-  on one device.
+  parameters, written as a user would: autodiff through the spline) minimized by Adam
+  (lr 1e-3, jitted, 100 steps a call, one device) until it is within 1e-3 relative of
+  Levenberg–Marquardt's objective, or ``--adam-steps`` steps; steps and seconds to get
+  there, against Levenberg–Marquardt on one device.
 
 Run: ``python -m benchmarks.fit`` (a few minutes here), ``--quick`` for a 3 s synthetic
 track, the first clip only and no Adam.
@@ -158,7 +158,7 @@ def mocap(adam_steps: int, clips: tuple[str, ...] = MOCAP_CLIPS) -> None:
 
 
 def adam(kn, ts, rots, max_steps: int, loss: str) -> None:
-    """LM against Adam on the same parameters and residuals (``loss``), the first clip,
+    """LM against Adam on the same parameters and objective (``loss``), the first clip,
     both on one device."""
     kn, ts, rots = (jnp.asarray(x) for x in (kn, ts, rots))
     problem = _Problem(kind=S.CumulativeBSpline, options={}, knots=kn, sample_times=ts,

@@ -273,14 +273,16 @@ def _cumulative_orientation_jvp(primals, tangents):
     delta, base, knots, times, samples = primals
     d_delta, *rest = tangents
     spline = CumulativeBSpline(knots, _mul(base, _exp(delta)))
-    res = _orientation(spline, times, samples)
-    out = jnp.zeros_like(res)
-    if not isinstance(d_delta, SymbolicZero):
-        idx, c = spline._control_jacobian(times)  # (T,), (T, 4, 3, 3)
+    if isinstance(d_delta, SymbolicZero):
+        res = _orientation(spline, times, samples)
+        out = jnp.zeros_like(res)
+    else:
+        idx, q, c = spline._control_jacobian(times)  # (T,), (T, 4), (T, 4, 3, 3)
+        res = _log(_mul(_conj(q), samples))  # the curve evaluated once, for both
         eps_keys = jnp.einsum("kij,kj->ki", _jacobian(delta, False, -1.0), d_delta)
         win = jnp.take(eps_keys, idx[:, None] + np.arange(4), axis=0)  # (T, 4, 3)
         eps = jnp.einsum("taij,taj->ti", c, win)
-        out = out - jnp.einsum("tij,tj->ti", _jacobian(res, True, 1.0), eps)
+        out = -jnp.einsum("tij,tj->ti", _jacobian(res, True, 1.0), eps)
     if not all(isinstance(r, SymbolicZero) for r in rest):
         zeros = [jnp.zeros_like(p) if isinstance(r, SymbolicZero) else r
                  for p, r in zip(primals[1:], rest, strict=True)]

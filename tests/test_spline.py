@@ -545,7 +545,8 @@ def test_cumulative_control_jacobian_matches_forward_mode(x64):
         return _log(_mul(_conj(q0), CumulativeBSpline(kt, _mul(keys, _exp(eps)))(ts)))
 
     jac = np.asarray(jax.jacfwd(moved)(jnp.zeros((k, 3))))  # (T, 3, K, 3)
-    idx, c = spline._control_jacobian(ts)
+    idx, q, c = spline._control_jacobian(ts)
+    np.testing.assert_allclose(np.asarray(q), np.asarray(q0), rtol=0, atol=1e-15)  # rounding
     rows = np.arange(ts.shape[0])
     window = np.stack([jac[rows, :, np.asarray(idx) + a, :] for a in range(4)], axis=1)
     np.testing.assert_allclose(np.asarray(c), window, rtol=1e-10, atol=1e-12)

@@ -120,6 +120,12 @@ class CumulativeBSpline(AbstractSpline):
         return cls(cls.times_for(breaks), keys)
 
     def _segment(self, idx: Array, t: Array) -> Array:
+        return self._chain(idx, t)[0]
+
+    def _chain(self, idx: Array, t: Array) -> tuple[Array, Array, Array, Array]:
+        """``(q (..., T, 4), bt (T, 3), w (..., T, 3, 3), e (..., T, 3, 4))``: the curve of
+        segment ``idx`` at ``t``, the cumulative basis ``B̃_c``, the increments ``ω`` and
+        the factors ``e_c = exp(B̃_c ω_c)`` of ``q = q_s ⊗ e_0 ⊗ e_1 ⊗ e_2``."""
         u = self._local(idx, t)
         bt = horner(self.basis[idx], u)  # (T, 3)
         q = jnp.take(self.keys, idx, axis=-2)
@@ -131,12 +137,12 @@ class CumulativeBSpline(AbstractSpline):
         e = _exp(w * bt[:, :, None])
         for c in range(3):
             q = _mul(q, e[..., c, :])
-        return q
+        return q, bt, w, e
 
-
-    def _control_jacobian(self, t: Array) -> tuple[Array, Array]:
-        """``(idx (T,), C (..., T, 4, 3, 3))``: how the curve at ``t (T,)`` moves with its
-        segment's control points ``idx … idx + 3``, in body frames. A control point moved
+    def _control_jacobian(self, t: Array) -> tuple[Array, Array, Array]:
+        """``(idx (T,), q (..., T, 4), C (..., T, 4, 3, 3))``: the curve at ``t (T,)``
+        (:meth:`__call__`'s, to rounding) and how it moves with its segment's control points
+        ``idx … idx + 3``, in body frames. A control point moved
         as ``q_j → q_j ⊗ exp(ε_j)`` moves the curve as ``q(t) → q(t) ⊗ exp(ε)`` with, to
         first order, ``ε = Σ_a C_a ε_{idx + a}``.
 
@@ -153,10 +159,8 @@ class CumulativeBSpline(AbstractSpline):
         ``C_3 = A_2 J_r(ω_{s+2})⁻¹``. Valid where the increments are continuous in the
         control points (not across the half turn where consecutive ones flip sign)."""
         idx = self.segment_index(t)
-        bt = horner(self.basis[idx], self._local(idx, t))  # (T, 3)
-        w = jnp.take(self.increments, idx[:, None] + np.arange(3), axis=-2)  # (..., T, 3, 3)
+        q, bt, w, e = self._chain(idx, t)
         v = w * bt[:, :, None]
-        e = _exp(v)
         tail = [None, _mul(e[..., 1, :], e[..., 2, :]), e[..., 2, :]]  # e_{c+1} ⋯ e_2
         whole = _mul(e[..., 0, :], tail[1])
         jr = _jacobian(v, False, -1.0)  # J_r(v_c) (..., T, 3, 3, 3)
@@ -175,7 +179,7 @@ class CumulativeBSpline(AbstractSpline):
              _mm(a[0], jri[..., 0, :, :]) - _mm(a[1], jli[..., 1, :, :]),
              _mm(a[1], jri[..., 1, :, :]) - _mm(a[2], jli[..., 2, :, :]),
              _mm(a[2], jri[..., 2, :, :])]
-        return idx, jnp.stack(c, axis=-3)
+        return idx, q, jnp.stack(c, axis=-3)
 
 
 @jax.jit
