@@ -6,6 +6,15 @@ passed through ``jax.jit`` as an argument). Derivatives come from ``jax.jvp`` (f
 mode, one pass per order), so they are exact up to rounding, and everything is jit-able
 and vmaps over batches of curves.
 
+Called outside ``jit`` on a curve that is an ``equinox.Module`` (every spline),
+:func:`geodesic_deviation` and :func:`speed_profile` run as one compiled program
+(``equinox.filter_jit``, the module's arrays traced, so a new curve of the same class and
+shapes reuses it). On any other callable they run op by op, as JAX runs an eager
+``vmap``: each primitive compiled on its own (a CatmullRom spline's first
+``geodesic_deviation`` took 99 compiles and 5.0 s that way), but the arrays a closure
+captures are never baked into a program as constants. Jit the caller to compile either
+kind once.
+
 Definitions (docs/conventions.md): body angular velocity ``ω_b = 2 vec(q* ⊗ q̇)``, space
 angular velocity ``ω_s = 2 vec(q̇ ⊗ q*) = R(q) ω_b``, in radians per unit of ``t``;
 angular acceleration is the derivative of the same vector. Since
@@ -20,6 +29,7 @@ import math
 from collections.abc import Callable
 from typing import NamedTuple
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -72,8 +82,17 @@ def speed_profile(curve: Curve, ts: ArrayLike) -> Array:
     ts = as_float_array(ts, "ts")
     if ts.ndim != 1:
         raise ValueError(f"ts: expected shape (T,), got shape {ts.shape}")
-    w = jax.vmap(lambda s: angular_velocity(curve, s))(ts)  # (T, ..., 3)
+    if isinstance(curve, eqx.Module):  # a spline: one compiled program (module docstring)
+        return _speed_profile_jit(curve, ts)
+    return _speed_profile(curve, ts)
+
+
+def _speed_profile(curve: Curve, ts: Array) -> Array:
+    w = jax.vmap(lambda s: velocity(curve, s, "body"))(ts)  # (T, ..., 3)
     return jnp.moveaxis(_norm3(w), 0, -1)
+
+
+_speed_profile_jit = eqx.filter_jit(_speed_profile)
 
 
 def _simpson_weights(
@@ -145,6 +164,12 @@ def geodesic_deviation(
     t0 = _scalar_t(t0)
     t1 = _scalar_t(t1)
     ts, w = _simpson_weights(n, t0, t1, curve)
+    if isinstance(curve, eqx.Module):  # a spline: one compiled program (module docstring)
+        return _geodesic_deviation_jit(curve, ts, w, t0, t1)
+    return _geodesic_deviation(curve, ts, w, t0, t1)
+
+
+def _geodesic_deviation(curve: Curve, ts: Array, w: Array, t0: Array, t1: Array):
     # the points and their speeds from one forward pass (one copy of the curve compiled)
     ps, omega = jax.vmap(lambda s: _q_and_omega(curve, s, "body"))(ts)  # (T, ..., 4 | 3)
     qa, qb = ps[0], ps[-1]
@@ -159,6 +184,9 @@ def geodesic_deviation(
         moved, length / jnp.where(moved, geo, 1.0), jnp.where(length > tiny, jnp.inf, 1.0)
     )
     return GeodesicDeviation(jnp.max(dev, axis=0), ratio)
+
+
+_geodesic_deviation_jit = eqx.filter_jit(_geodesic_deviation)
 
 
 def torque_energy(curve: Curve, t0: ArrayLike = 0.0, t1: ArrayLike = 1.0, n: int = 256) -> Array:

@@ -189,3 +189,39 @@ def test_float32_curve_stays_float32(x64):
     assert m.geodesic_deviation(curve, n=8).max_angle.dtype == jnp.float32
     assert m.torque_energy(curve, n=8).dtype == jnp.float32
     assert m.speed_profile(curve, jnp.linspace(0, 1, 3, dtype=jnp.float32)).dtype == jnp.float32
+
+
+def test_a_spline_is_measured_by_one_compiled_program(x64):
+    """On an ``equinox.Module`` curve (a spline), ``geodesic_deviation`` and
+    ``speed_profile`` run jitted (its arrays traced): the same numbers as the op-by-op
+    path that a plain callable takes, and a second spline of the same class and shapes
+    compiles nothing."""
+    from jax._src import monitoring
+
+    from rotjax import spline as sp
+
+    times = np.array([0.0, 0.7, 1.5, 2.0, 3.1])
+    a = sp.CatmullRom(times, rj.random(jax.random.key(0), (3, 5)))
+    b = sp.CatmullRom(times, rj.random(jax.random.key(1), (3, 5)))
+    ts = jnp.linspace(0.0, 3.1, 33)
+    compiles = []
+
+    def count(event, duration, **kwargs):
+        if event.endswith("backend_compile_duration"):
+            compiles.append(kwargs.get("fun_name"))
+
+    monitoring.register_event_duration_secs_listener(count)
+    try:
+        got = m.geodesic_deviation(a, 0.2, 2.9, n=64), m.speed_profile(a, ts)
+        first = list(compiles)
+        del compiles[:]
+        m.geodesic_deviation(b, 0.2, 2.9, n=64)
+        m.speed_profile(b, ts)
+    finally:
+        monitoring.unregister_event_duration_listener(count)
+    assert "jit(_geodesic_deviation)" in first and "jit(_speed_profile)" in first, first
+    assert compiles == [], compiles
+    plain = (m.geodesic_deviation(lambda t: a(t), 0.2, 2.9, n=64),  # a closure: op by op
+             m.speed_profile(lambda t: a(t), ts))
+    for g, p in zip(jax.tree.leaves(got), jax.tree.leaves(plain), strict=True):
+        np.testing.assert_allclose(g, p, rtol=1e-13)
