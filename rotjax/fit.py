@@ -478,16 +478,31 @@ def _fit_tracks(problem: _Problem, samples, weights, rates, sigma, gyro_sigma, s
     rtol, atol = _tolerances(dtype)
     sqrt_w = jnp.sqrt(weights)
 
+    if problem.kind is CumulativeBSpline and problem.gyro_times is None and (
+            problem.quad_times is None):
+        # Not rematerialized: the residuals' derivative is the closed form of
+        # _cumulative_orientation, whose linearization keeps just the curve's
+        # control-point Jacobian C (T, 4, 3, 3). Kept in the loop state, it serves every
+        # Jacobian product of a step (the 12 probes of the band, and the trust region's
+        # predicted reduction) by a contraction; rematerialized, each product rebuilt
+        # C. `fit_spline` of the walk clip's 31 joints (Huber, one device, knots every
+        # 0.1 s): 3.07–3.30 ms a track-step with remat, 1.94 ms without, the same 443
+        # steps; README's mocap table has the benchmark's numbers.
+        residuals = problem.residuals
+    else:
+        # Rematerialized: optimistix keeps the residuals' linearization in its loop
+        # state, and without remat that is every intermediate of the spline code
+        # (measured on CumulativeBSpline before its closed form: about 840 arrays,
+        # each carried, selected and copied by the loop and its conds: 33k traced
+        # operations for one fit, 20k with remat; the fit's compile halves, its
+        # gradient's trace drops by a third).
+        residuals = jax.checkpoint(lambda d, a: problem.residuals(d, a))
+
     def one(base, samples, sqrt_w, rates):
         args = (base, samples, sqrt_w, rates, sigma, gyro_sigma, smoothing)
         x0 = jnp.zeros((k, 3), dtype)
         sol = optx.least_squares(
-            # Rematerialized: optimistix keeps the residuals' linearization in its loop
-            # state, and without remat that is every intermediate of the spline code
-            # (about 840 arrays here, each carried, selected and copied by the loop and
-            # its conds: 33k traced operations for one CumulativeBSpline fit, 20k with
-            # it; the fit's compile halves, its gradient's trace drops by a third).
-            jax.checkpoint(lambda d, a: problem.residuals(d, a)),
+            residuals,
             _levenberg_marquardt(rtol, atol, solver),
             x0,
             args,
