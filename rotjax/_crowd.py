@@ -44,6 +44,7 @@ from jax.sharding import PartitionSpec as P
 import rotjax as rj
 from rotjax import _compile, _data, affine, dualquat, skeleton
 from rotjax import spline as sp
+from rotjax._quat import _rigid_rows
 
 KEY_STEP = 12  # frames between keys: 120 Hz / 12 = 10 Hz
 FRAME_BUDGET_MS = 1000.0 / 60.0
@@ -106,7 +107,7 @@ def rotjax_quaternion(clips: Clips, cls) -> Callable:
         qs = [s(jnp.mod(t + phase, d)) for s, d in zip(splines, clips.durations, strict=True)]
         q = jnp.swapaxes(rj.nlerp(qs[0], qs[1], weight), 0, 1)  # (C, B, 4)
         wq, wp = skeleton.forward_kinematics(parents, offsets, q, root)
-        return jnp.concatenate([rj.as_matrix(wq), wp[..., None]], axis=-1)
+        return _rigid_rows(wq, wp)  # [R | p] (C, B, 3, 4)
 
     return lambda *a: frame(splines, *a)
 

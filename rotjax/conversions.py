@@ -34,7 +34,7 @@ from rotjax._arrays import (
 from rotjax._dtypes import accept_sixteen_bit
 from rotjax._lie import _exp, _log
 from rotjax._matrix import _det_adjugate, _mm, _safe_inverse, _smallest_eigenvector
-from rotjax._quat import _hemisphere_sign, _mul, _normalize, _tame
+from rotjax._quat import _hemisphere_sign, _matrix_entries, _mul, _normalize
 from rotjax.so3 import hat, vee
 
 #: Degrees per radian, for the ``degrees=True`` flags.
@@ -67,26 +67,6 @@ __all__ = [
 
 
 # --------------------------------------------------------------------------- matrices
-
-
-def _matrix_entries(q: Array):
-    """The nine entries of the rotation matrix of ``q`` (any non-zero scale).
-
-    ``R = I + s (w K + K²)`` with ``K = hat(vec q)`` and ``s = 2/|q|²``, the expansion of
-    ``v ↦ q ⊗ (0, v) ⊗ q⁻¹``; ``q = 0`` gives the identity (``s = 0``).
-    """
-    w, x, y, z = split4(_tame(q))
-    n2 = w * w + x * x + y * y + z * z
-    zero = n2 == 0
-    s = jnp.where(zero, 0.0, 2.0 / jnp.where(zero, 1.0, n2))
-    xx, yy, zz = x * x, y * y, z * z
-    xy, xz, yz = x * y, x * z, y * z
-    wx, wy, wz = w * x, w * y, w * z
-    return (
-        (1.0 - s * (yy + zz), s * (xy - wz), s * (xz + wy)),
-        (s * (xy + wz), 1.0 - s * (xx + zz), s * (yz - wx)),
-        (s * (xz - wy), s * (yz + wx), 1.0 - s * (xx + yy)),
-    )
 
 
 def as_matrix(q: ArrayLike) -> Array:

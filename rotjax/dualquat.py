@@ -85,7 +85,7 @@ from rotjax._arrays import (
 )
 from rotjax._dtypes import accept_sixteen_bit
 from rotjax._lie import _coefficients, _exp, _log
-from rotjax._quat import _conj, _dot, _mul, _normalize, _rotate
+from rotjax._quat import _conj, _dot, _mul, _normalize, _rigid_rows, _rotate
 from rotjax._sequence import Layout, check_sequence
 
 __all__ = [
@@ -260,8 +260,7 @@ def as_matrix(dq: ArrayLike) -> Array:
 
 def _as_matrix_dq(dq: Array) -> Array:
     u, t = _rigid(dq)
-    rot = conversions.as_matrix(u)
-    top = jnp.concatenate([rot, t[..., :, None]], axis=-1)
+    top = _rigid_rows(u, t)
     bottom = jnp.broadcast_to(jnp.asarray([0.0, 0.0, 0.0, 1.0], top.dtype), top.shape[:-2] + (1, 4))
     return jnp.concatenate([top, bottom], axis=-2)
 
