@@ -200,10 +200,11 @@ def test_a_spline_is_measured_by_one_compiled_program(x64):
 
     from rotjax import spline as sp
 
-    times = np.array([0.0, 0.7, 1.5, 2.0, 3.1])
-    a = sp.CatmullRom(times, rj.random(jax.random.key(0), (3, 5)))
-    b = sp.CatmullRom(times, rj.random(jax.random.key(1), (3, 5)))
-    ts = jnp.linspace(0.0, 3.1, 33)
+    # shapes no other test uses, so that no earlier call has compiled these programs
+    times = np.array([0.0, 0.7, 1.5, 2.0, 3.1, 3.4])
+    a = sp.CatmullRom(times, rj.random(jax.random.key(0), (3, 6)))
+    b = sp.CatmullRom(times, rj.random(jax.random.key(1), (3, 6)))
+    ts = jnp.linspace(0.0, 3.4, 31)
     compiles = []
 
     def count(event, duration, **kwargs):
@@ -212,16 +213,16 @@ def test_a_spline_is_measured_by_one_compiled_program(x64):
 
     monitoring.register_event_duration_secs_listener(count)
     try:
-        got = m.geodesic_deviation(a, 0.2, 2.9, n=64), m.speed_profile(a, ts)
+        got = m.geodesic_deviation(a, 0.2, 2.9, n=62), m.speed_profile(a, ts)
         first = list(compiles)
         del compiles[:]
-        m.geodesic_deviation(b, 0.2, 2.9, n=64)
+        m.geodesic_deviation(b, 0.2, 2.9, n=62)
         m.speed_profile(b, ts)
     finally:
         monitoring.unregister_event_duration_listener(count)
     assert "jit(_geodesic_deviation)" in first and "jit(_speed_profile)" in first, first
     assert compiles == [], compiles
-    plain = (m.geodesic_deviation(lambda t: a(t), 0.2, 2.9, n=64),  # a closure: op by op
+    plain = (m.geodesic_deviation(lambda t: a(t), 0.2, 2.9, n=62),  # a closure: op by op
              m.speed_profile(lambda t: a(t), ts))
     for g, p in zip(jax.tree.leaves(got), jax.tree.leaves(plain), strict=True):
         np.testing.assert_allclose(g, p, rtol=1e-13)
