@@ -227,10 +227,17 @@ class _Problem(eqx.Module):
             parts.append(first(self.quad_times))
         return jnp.concatenate(parts)
 
+    @property
+    def closed_form(self) -> bool:
+        """Whether the orientation residuals differentiate in closed form
+        (:func:`_cumulative_orientation`: ``CumulativeBSpline`` itself, not a subclass,
+        which may evaluate differently)."""
+        return self.kind is CumulativeBSpline
+
     def residuals(self, delta: Array, args) -> Array:
         base, samples, sqrt_w, rates, sigma, gyro_sigma, smoothing = args
         spline = self.spline(_mul(base, _exp(delta)))
-        if self.kind is CumulativeBSpline:  # its derivative in closed form (exactly it)
+        if self.closed_form:
             res = _cumulative_orientation(delta, base, self.knots, self.sample_times, samples)
         else:
             res = self.orientation(spline, samples)
@@ -248,7 +255,13 @@ class _Problem(eqx.Module):
 
 
 def _orientation(spline: AbstractSpline, times: Array, samples: Array) -> Array:
-    return _log(_mul(_conj(spline(times)), samples))
+    return _residual(spline(times), samples)
+
+
+def _residual(q: Array, samples: Array) -> Array:
+    """``log(q* ⊗ s)`` ``(..., T, 3)``: the orientation residuals of the curve's values
+    ``q`` against the samples, the shortest way round."""
+    return _log(_mul(_conj(q), samples))
 
 
 def _plain_cumulative(delta, base, knots, times, samples):
@@ -278,7 +291,7 @@ def _cumulative_orientation_jvp(primals, tangents):
         out = jnp.zeros_like(res)
     else:
         idx, q, c = spline._control_jacobian(times)  # (T,), (T, 4), (T, 4, 3, 3)
-        res = _log(_mul(_conj(q), samples))  # the curve evaluated once, for both
+        res = _residual(q, samples)  # the curve evaluated once, for both
         eps_keys = jnp.einsum("kij,kj->ki", _jacobian(delta, False, -1.0), d_delta)
         win = jnp.take(eps_keys, idx[:, None] + np.arange(4), axis=0)  # (T, 4, 3)
         eps = jnp.einsum("taij,taj->ti", c, win)
@@ -478,16 +491,15 @@ def _fit_tracks(problem: _Problem, samples, weights, rates, sigma, gyro_sigma, s
     rtol, atol = _tolerances(dtype)
     sqrt_w = jnp.sqrt(weights)
 
-    if problem.kind is CumulativeBSpline and problem.gyro_times is None and (
-            problem.quad_times is None):
+    if problem.closed_form and problem.gyro_times is None and problem.quad_times is None:
         # Not rematerialized: the residuals' derivative is the closed form of
         # _cumulative_orientation, whose linearization keeps just the curve's
         # control-point Jacobian C (T, 4, 3, 3). Kept in the loop state, it serves every
         # Jacobian product of a step (the 12 probes of the band, and the trust region's
         # predicted reduction) by a contraction; rematerialized, each product rebuilt
-        # C. `fit_spline` of the walk clip's 31 joints (Huber, one device, knots every
-        # 0.1 s): 3.07–3.30 ms a track-step with remat, 1.94 ms without, the same 443
-        # steps; README's mocap table has the benchmark's numbers.
+        # C. The walk clip's 31 joints, Huber, one device (`python -m benchmarks.fit`,
+        # mocap rows): 1.16 s → 0.85 s for the same 443 steps, 2.6 → 1.9 ms a
+        # track-step (README's mocap table).
         residuals = problem.residuals
     else:
         # Rematerialized: optimistix keeps the residuals' linearization in its loop
