@@ -196,7 +196,7 @@ def test_a_spline_is_measured_by_one_compiled_program(x64):
     ``speed_profile`` run jitted (its arrays traced): the same numbers as the op-by-op
     path that a plain callable takes, and a second spline of the same class and shapes
     compiles nothing."""
-    from jax._src import monitoring
+    from jax import monitoring
 
     from rotjax import spline as sp
 
