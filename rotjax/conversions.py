@@ -90,9 +90,10 @@ def _from_matrix(m: Array) -> Array:
     )
 
 
-def _from_entries(r0, r1, r2) -> Array:
-    """The quaternion of a rotation matrix given by its rows of entries (so that callers
-    that have the entries, such as :func:`from_6d`, build no matrix to slice again)."""
+def _shepperd(r0, r1, r2):
+    """Shepperd's method on a rotation matrix given by its rows of entries: the branch
+    masks ``(use_w, use_x, use_y)`` (else z), the four candidate vectors ``4c·q`` as
+    component tuples, and their large components ``t_c``."""
     (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = r0, r1, r2
     tr = m00 + m11 + m22
     # Shepperd, "Quaternion from rotation matrix", J. Guidance and Control 1(3), 1978: for
@@ -108,6 +109,15 @@ def _from_entries(r0, r1, r2) -> Array:
     s10, d10 = m10 + m01, m10 - m01
     tw, tx = 1.0 + tr, 1.0 + m00 - m11 - m22
     ty, tz = 1.0 - m00 + m11 - m22, 1.0 - m00 - m11 + m22
+    candidates = ((tw, d21, d02, d10), (d21, tx, s10, s02), (d02, s10, ty, s21),
+                  (d10, s02, s21, tz))
+    return (use_w, use_x, use_y), candidates, (tw, tx, ty, tz)
+
+
+def _from_entries(r0, r1, r2) -> Array:
+    """The quaternion of a rotation matrix given by its rows of entries (so that callers
+    that have the entries, such as :func:`from_6d`, build no matrix to slice again)."""
+    (use_w, use_x, use_y), candidates, t = _shepperd(r0, r1, r2)
 
     def pick(a, b, c, d, vectors=False):
         uw, ux, uy = (u[..., None] if vectors else u for u in (use_w, use_x, use_y))
@@ -115,16 +125,23 @@ def _from_entries(r0, r1, r2) -> Array:
 
     # Whole candidate vectors picked by where, one scale: as fast as jaxlie's from_matrix
     # (benchmarks/core.py); a full normalization instead costs 1.6x, and picking the
-    # components one by one 1.6x too.
-    cand = pick(
-        stack(tw, d21, d02, d10),
-        stack(d21, tx, s10, s02),
-        stack(d02, s10, ty, s21),
-        stack(d10, s02, s21, tz),
-        vectors=True,
-    )
-    t = pick(tw, tx, ty, tz)
-    return cand * (0.5 * jax.lax.rsqrt(t))[..., None]
+    # components one by one 1.6x too (and for from_6d many times that: the forward of 2^20
+    # of them took 1.8 s instead of 44 ms, XLA:CPU's defaults, a /tmp script).
+    cand = pick(*(stack(*c) for c in candidates), vectors=True)
+    return cand * (0.5 * jax.lax.rsqrt(pick(*t)))[..., None]
+
+
+def _entries_components(r0, r1, r2) -> tuple[Array, Array, Array, Array]:
+    """:func:`_from_entries` as its four components ``(w, x, y, z)``, picked one by one
+    (the same values): for derivatives, whose programs use the components and compile
+    faster without the candidate vectors (see :func:`_from_6d_jvp`)."""
+    (use_w, use_x, use_y), candidates, t = _shepperd(r0, r1, r2)
+
+    def pick(a, b, c, d):
+        return jnp.where(use_w, a, jnp.where(use_x, b, jnp.where(use_y, c, d)))
+
+    scale = 0.5 * jax.lax.rsqrt(pick(*t))
+    return tuple(pick(*(c[i] for c in candidates)) * scale for i in range(4))
 
 
 def from_matrix(m: ArrayLike) -> Array:
@@ -580,8 +597,11 @@ def _from_6d(x: Array) -> Array:
 
 @_from_6d.defjvp
 def _from_6d_jvp(primals, tangents):
-    """The derivative in closed form (a derivation; it keeps the gradient of a loss
-    through :func:`from_6d` as cheap to compile as a hand-written Gram–Schmidt loss).
+    """The derivative in closed form (a derivation; a loss gradient through
+    :func:`from_6d` compiled in 5.4 s through autodiff in a new user's report, against
+    1.65 s for a hand-written Gram–Schmidt loss; README "Compile time" has the ratio now).
+    ``q``'s components are picked one by one here (:func:`_entries_components`), where
+    the forward picks whole vectors.
 
     With ``R = [b1 b2 b3]`` and ``dR = R [ω]×`` (body frame), ``ω`` has components
     ``(b3·db2, −b3·db1, b2·db1)``. From ``b1 = a1/|a1|``: ``db1 = (I − b1b1ᵀ) da1/|a1|``,
@@ -593,7 +613,8 @@ def _from_6d_jvp(primals, tangents):
     """
     (x,), (dx,) = primals, tangents
     b1, b2, b3, (inv1, d, invu) = _gram_schmidt(x)
-    q = _from_entries((b1[0], b2[0], b3[0]), (b1[1], b2[1], b3[1]), (b1[2], b2[2], b3[2]))
+    qw, qx, qy, qz = _entries_components(
+        (b1[0], b2[0], b3[0]), (b1[1], b2[1], b3[1]), (b1[2], b2[2], b3[2]))
     dx = jnp.unstack(dx, axis=-1)
     da1, da2 = dx[:3], dx[3:]
 
@@ -603,14 +624,13 @@ def _from_6d_jvp(primals, tangents):
     w1 = dot3(b3, da1) * inv1
     ox, oy, oz = (dot3(b3, da2) - d * w1) * invu, -w1, dot3(b2, da1) * inv1
     # ½ q ⊗ (0, ω) = ½ (−v·ω, w ω + v × ω), v = vec q
-    qw, qx, qy, qz = split4(q)
     dq = stack(
         -(qx * ox + qy * oy + qz * oz),
         qw * ox + qy * oz - qz * oy,
         qw * oy + qz * ox - qx * oz,
         qw * oz + qx * oy - qy * ox,
     )
-    return q, 0.5 * dq
+    return stack(qw, qx, qy, qz), 0.5 * dq
 
 
 # --------------------------------------------------------------------------------- 9D

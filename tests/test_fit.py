@@ -340,17 +340,21 @@ def test_cumulative_orientation_derivatives_match_forward_mode(x64):
     flip[5] = [np.pi - 1e-6, 0.0, 0.0]  # a glitch: a half turn off the curve
     noise = flip + rng.normal(size=(17, 3)) * 0.05
     samples = rotjax.multiply(curve, rotjax.exp(jnp.asarray(noise)))
+
+    def derivatives(f):
+        """The three checked derivatives of ``f`` as one compiled program (op by op, as
+        eager jacfwd and hessian run them, the test took twice as long)."""
+
+        def run(delta):
+            args = (delta, base, kt, ts, samples)
+            return (jax.jacfwd(f)(*args), jax.jacfwd(f, 4)(*args),
+                    jax.hessian(lambda d: jnp.sum(f(d, *args[1:]) ** 2))(delta))
+
+        return jax.jit(run)
+
+    got_fn, want_fn = derivatives(_cumulative_orientation), derivatives(_plain_cumulative)
     for delta in (jnp.zeros((k, 3)), jnp.asarray(rng.normal(size=(k, 3)) * 0.2)):
-        got = jax.jacfwd(_cumulative_orientation)(delta, base, kt, ts, samples)
-        want = jax.jacfwd(_plain_cumulative)(delta, base, kt, ts, samples)
-        np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-9, atol=1e-11)
-        got = jax.jacfwd(_cumulative_orientation, 4)(delta, base, kt, ts, samples)
-        want = jax.jacfwd(_plain_cumulative, 4)(delta, base, kt, ts, samples)
-        np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-9, atol=1e-11)
-
-        def sq(f):
-            return lambda d: jnp.sum(f(d, base, kt, ts, samples) ** 2)
-
-        got = jax.hessian(sq(_cumulative_orientation))(delta)
-        want = jax.hessian(sq(_plain_cumulative))(delta)
-        np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-8, atol=1e-9)
+        # the Jacobians in the increments and in the samples, then the Hessian
+        for got, want, rtol, atol in zip(got_fn(delta), want_fn(delta), (1e-9, 1e-9, 1e-8),
+                                         (1e-11, 1e-11, 1e-9), strict=True):
+            np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=rtol, atol=atol)

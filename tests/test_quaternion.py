@@ -105,6 +105,33 @@ def test_angle_and_distance_match_scipy(dtype):
     assert np.all((d >= 0) & (d <= np.pi))
 
 
+def test_angle_and_distance_derivatives(x64, debug_nans):
+    """The derivatives of angle and distance against central differences, in both
+    arguments at once, for non-unit quaternions of ordinary and extreme scale (the range
+    that rotjax._quat._tame rescales, where the gradient scales as 1/|q|), and forward
+    mode against reverse mode."""
+    rng = np.random.default_rng(3)
+    p, q = jnp.asarray(rng.normal(size=(6, 4))), jnp.asarray(rng.normal(size=(6, 4)))
+    dp, dq = jnp.asarray(rng.normal(size=(6, 4))), jnp.asarray(rng.normal(size=(6, 4)))
+    h = 1e-6
+    # at 1e∓100 each, p* ⊗ q is near 1e∓200: its |·|² under- or overflows float64
+    for scale in (1.0, 1e-100, 1e100):
+        a, b, da, db = p * scale, q * scale, dp * scale, dq * scale
+
+        def dist(s, a=a, b=b, da=da, db=db):
+            return rj.distance(a + s * da, b + s * db)
+
+        _, got = jax.jvp(dist, (0.0,), (1.0,))
+        np.testing.assert_allclose(got, (dist(h) - dist(-h)) / (2 * h), rtol=1e-7, atol=1e-8)
+        a, da = a * scale, da * scale
+        _, got = jax.jvp(rj.angle, (a,), (da,))
+        want = (rj.angle(a + h * da) - rj.angle(a - h * da)) / (2 * h)
+        np.testing.assert_allclose(got, want, rtol=1e-7, atol=1e-8)
+    f = jax.vmap(rj.distance)
+    for jf, jr in zip(jax.jacfwd(f, (0, 1))(p, q), jax.jacrev(f, (0, 1))(p, q), strict=True):
+        np.testing.assert_allclose(jf, jr, atol=1e-14)
+
+
 def test_angle_shells_are_exact(x64):
     # The atan2 form is accurate where acos(|w|) loses half the digits.
     theta = np.array([0.0, 1e-12, 1e-8, 1e-4, np.pi - 1e-4, np.pi - 1e-8, np.pi])
