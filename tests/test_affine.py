@@ -319,6 +319,7 @@ def test_hawkins_grimm_keys(x64):
 
 
 def _fd(f, x, h=1e-6):
+    f = jax.jit(f)  # one compile for the 2·size evaluations
     x = np.asarray(x, float)
     out = []
     for i in range(x.size):
@@ -337,7 +338,7 @@ def test_gradients_against_finite_differences(transforms, x64, debug_nans):
     def loss_lerp(m):
         return jnp.sum(c * affine.lerp(m, m1, 0.3))
 
-    g = jax.grad(loss_lerp)(m0)
+    g = jax.jit(jax.grad(loss_lerp))(m0)
     np.testing.assert_allclose(g, _fd(loss_lerp, m0), atol=1e-6)
     ms = jnp.asarray(transforms[:3])
 
@@ -345,14 +346,16 @@ def test_gradients_against_finite_differences(transforms, x64, debug_nans):
         return jnp.sum(c * affine.combine(ms, w))
 
     w = jnp.asarray([0.2, 0.5, 0.3])
-    np.testing.assert_allclose(jax.grad(loss_combine)(w), _fd(loss_combine, w), atol=1e-6)
+    np.testing.assert_allclose(jax.jit(jax.grad(loss_combine))(w), _fd(loss_combine, w),
+                               atol=1e-6)
     # jacfwd and jacrev agree, for logm and expm
-    jf = jax.jacfwd(affine.logm)(m0)
-    jr = jax.jacrev(affine.logm)(m0)
+    jf = jax.jit(jax.jacfwd(affine.logm))(m0)
+    jr = jax.jit(jax.jacrev(affine.logm))(m0)
     np.testing.assert_allclose(jf, jr, atol=1e-9)
     np.testing.assert_allclose(jf, _fd(affine.logm, m0), atol=1e-6)
     x = affine.logm(m0)
-    np.testing.assert_allclose(jax.jacrev(affine.expm)(x), _fd(affine.expm, x), atol=1e-6)
+    np.testing.assert_allclose(jax.jit(jax.jacrev(affine.expm))(x), _fd(affine.expm, x),
+                               atol=1e-6)
 
 
 def test_derivatives_finite_at_identity_and_failures(dtype, debug_nans):
@@ -385,7 +388,7 @@ def test_hessians_against_finite_differences(x64, debug_nans):
 
         for m in points:
             m = jnp.asarray(m)
-            h = np.asarray(jax.hessian(loss)(m)).reshape(9, 9)
+            h = np.asarray(jax.jit(jax.hessian(loss))(m)).reshape(9, 9)
             fd = _fd(jax.grad(loss), m, h=1e-5).reshape(9, 9)
             np.testing.assert_allclose(h, fd, atol=1e-7)
 

@@ -50,15 +50,19 @@ SCRIPT = textwrap.dedent(
     for cls in sp.SPLINES:
         s = cls(times, shard(keys))
         plain = cls(times, keys)
+        # the unsharded values in one compiled program (four eager ones took longer)
+        want_ts, want_w, want_at = jax.jit(
+            lambda k, cls=cls: (lambda p: (p(ts), p.angular_velocity(t16), p.at(t16)))(
+                cls(times, k)))(keys)
         out = s(ts)
-        assert float(jnp.max(jnp.abs(out - plain(ts)))) < 1e-14, cls.__name__
+        assert float(jnp.max(jnp.abs(out - want_ts))) < 1e-14, cls.__name__
         assert out.sharding.spec[0] == "c", (cls.__name__, out.sharding)
         # sampled at sharded times (each device its own), and one time per sharded track
         got = plain.angular_velocity(shard(t16))
-        assert float(jnp.max(jnp.abs(got - plain.angular_velocity(t16)))) < 1e-12
+        assert float(jnp.max(jnp.abs(got - want_w))) < 1e-12
         assert got.sharding.spec[-2] == "c", (cls.__name__, got.sharding)
         got = s.at(shard(t16))
-        assert float(jnp.max(jnp.abs(got - plain.at(t16)))) < 1e-14, cls.__name__
+        assert float(jnp.max(jnp.abs(got - want_at))) < 1e-14, cls.__name__
         assert got.sharding.spec[0] == "c", (cls.__name__, got.sharding)
         done.append(cls.__name__)
     # C2Spline's Newton solve runs per device (rotjax._sharding.map_tracks): under jit,

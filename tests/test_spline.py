@@ -544,7 +544,7 @@ def test_cumulative_control_jacobian_matches_forward_mode(x64):
     def moved(eps):  # the curve's body-frame motion when q_j -> q_j exp(eps_j)
         return _log(_mul(_conj(q0), CumulativeBSpline(kt, _mul(keys, _exp(eps)))(ts)))
 
-    jac = np.asarray(jax.jacfwd(moved)(jnp.zeros((k, 3))))  # (T, 3, K, 3)
+    jac = np.asarray(jax.jit(jax.jacfwd(moved))(jnp.zeros((k, 3))))  # (T, 3, K, 3)
     idx, q, c = spline._control_jacobian(ts)
     np.testing.assert_allclose(np.asarray(q), np.asarray(q0), rtol=0, atol=1e-15)  # rounding
     rows = np.arange(ts.shape[0])
