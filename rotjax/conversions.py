@@ -114,34 +114,32 @@ def _shepperd(r0, r1, r2):
     return (use_w, use_x, use_y), candidates, (tw, tx, ty, tz)
 
 
+def _pick(masks, a, b, c, d):
+    """Shepperd's branch choice: ``a`` where ``use_w``, else ``b`` where ``use_x``, else
+    ``c`` where ``use_y``, else ``d`` (``masks`` from :func:`_shepperd`)."""
+    use_w, use_x, use_y = masks
+    return jnp.where(use_w, a, jnp.where(use_x, b, jnp.where(use_y, c, d)))
+
+
 def _from_entries(r0, r1, r2) -> Array:
     """The quaternion of a rotation matrix given by its rows of entries (so that callers
     that have the entries, such as :func:`from_6d`, build no matrix to slice again)."""
-    (use_w, use_x, use_y), candidates, t = _shepperd(r0, r1, r2)
-
-    def pick(a, b, c, d, vectors=False):
-        uw, ux, uy = (u[..., None] if vectors else u for u in (use_w, use_x, use_y))
-        return jnp.where(uw, a, jnp.where(ux, b, jnp.where(uy, c, d)))
-
+    masks, candidates, t = _shepperd(r0, r1, r2)
     # Whole candidate vectors picked by where, one scale: as fast as jaxlie's from_matrix
     # (benchmarks/core.py); a full normalization instead costs 1.6x, and picking the
     # components one by one 1.6x too (and for from_6d many times that: the forward of 2^20
     # of them took 1.8 s instead of 44 ms, XLA:CPU's defaults, a /tmp script).
-    cand = pick(*(stack(*c) for c in candidates), vectors=True)
-    return cand * (0.5 * jax.lax.rsqrt(pick(*t)))[..., None]
+    cand = _pick(tuple(m[..., None] for m in masks), *(stack(*c) for c in candidates))
+    return cand * (0.5 * jax.lax.rsqrt(_pick(masks, *t)))[..., None]
 
 
 def _entries_components(r0, r1, r2) -> tuple[Array, Array, Array, Array]:
     """:func:`_from_entries` as its four components ``(w, x, y, z)``, picked one by one
     (the same values): for derivatives, whose programs use the components and compile
     faster without the candidate vectors (see :func:`_from_6d_jvp`)."""
-    (use_w, use_x, use_y), candidates, t = _shepperd(r0, r1, r2)
-
-    def pick(a, b, c, d):
-        return jnp.where(use_w, a, jnp.where(use_x, b, jnp.where(use_y, c, d)))
-
-    scale = 0.5 * jax.lax.rsqrt(pick(*t))
-    return tuple(pick(*(c[i] for c in candidates)) * scale for i in range(4))
+    masks, candidates, t = _shepperd(r0, r1, r2)
+    scale = 0.5 * jax.lax.rsqrt(_pick(masks, *t))
+    return tuple(_pick(masks, *(c[i] for c in candidates)) * scale for i in range(4))
 
 
 def from_matrix(m: ArrayLike) -> Array:
