@@ -58,6 +58,11 @@ def map_tracks(fn: Callable, batched: Sequence[Any], shared: Sequence[Any],
     ``fn`` runs once per device on that device's tracks (``jax.shard_map``; ``batched``
     resharded to the same batch spec, ``shared`` replicated), and every output comes back
     sharded like the input; otherwise it is a plain call.
+
+    Call it inside a ``jit`` (every caller in rotjax does): an eager ``shard_map`` runs
+    its body op by op, each operation compiled and dispatched on its own (a spline's
+    sampling at sharded times took 0.5–2 s a call that way, 16 tracks on 8 CPU devices,
+    against 1–2 ms jitted).
     """
     found = next((f for f in (batch_spec(b, batch_ndim) for b in batched) if f is not None),
                  None)

@@ -4,7 +4,7 @@ keys, sampled at sharded times or one time per sharded track, give the unsharded
 results and keep the sharding, on 8 host devices in a subprocess
 (the device count is fixed when JAX starts). The solvers (``C2Spline``'s Newton, the
 torque-minimal spline's, :func:`rotjax.fit.fit_spline`'s) run per device on their own
-tracks."""
+tracks, and every eager call on sharded input runs as one compiled program."""
 
 from __future__ import annotations
 
@@ -21,6 +21,7 @@ SCRIPT = textwrap.dedent(
     """
     import jax, jax.numpy as jnp, numpy as np
     jax.config.update("jax_enable_x64", True)
+    from jax import monitoring
     from jax.sharding import NamedSharding, PartitionSpec as P
     import rotjax as rj
     from rotjax import skeleton, spline as sp
@@ -47,6 +48,13 @@ SCRIPT = textwrap.dedent(
     ts = jnp.linspace(-0.2, 3.2, 9)
     done = []
     t16 = jnp.linspace(-0.2, 3.2, 16)
+    # every eager call on sharded times or tracks below runs one compiled program (its
+    # shard_map inside a jit): run eagerly, a shard_map compiles each of its operations
+    # on its own ("jit(<unnamed function>)"), and a call took 0.5-2 s after compile
+    compiled = []
+    monitoring.register_event_duration_secs_listener(
+        lambda e, d, **k: compiled.append(k.get("fun_name"))
+        if e.endswith("backend_compile_duration") else None)
     for cls in sp.SPLINES:
         s = cls(times, shard(keys))
         plain = cls(times, keys)
@@ -54,6 +62,7 @@ SCRIPT = textwrap.dedent(
         want_ts, want_w, want_at = jax.jit(
             lambda k, cls=cls: (lambda p: (p(ts), p.angular_velocity(t16), p.at(t16)))(
                 cls(times, k)))(keys)
+        del compiled[:]
         out = s(ts)
         assert float(jnp.max(jnp.abs(out - want_ts))) < 1e-14, cls.__name__
         assert out.sharding.spec[0] == "c", (cls.__name__, out.sharding)
@@ -64,6 +73,8 @@ SCRIPT = textwrap.dedent(
         got = s.at(shard(t16))
         assert float(jnp.max(jnp.abs(got - want_at))) < 1e-14, cls.__name__
         assert got.sharding.spec[0] == "c", (cls.__name__, got.sharding)
+        assert {"jit(_sharded_times)", "jit(_at_sharded)"} <= set(compiled), compiled
+        assert "jit(<unnamed function>)" not in compiled, (cls.__name__, compiled)
         done.append(cls.__name__)
     # C2Spline's Newton solve runs per device (rotjax._sharding.map_tracks): under jit,
     # and through the continuation fallback (with max_steps=4, plain Newton converges on
@@ -74,8 +85,11 @@ SCRIPT = textwrap.dedent(
     assert float(jnp.max(jnp.abs(c2(shard(keys)) - want(ts)))) < 1e-14
     sk = shard(keys)
     assert not bool(jnp.all(sp.C2Spline(times, sk, max_steps=4, robust=False).converged))
+    del compiled[:]
     got = sp.C2Spline(times, sk, max_steps=4)
     assert bool(jnp.all(got.converged))
+    assert "jit(_fallback_tracks)" in compiled, compiled  # the fallback in one program
+    assert "jit(<unnamed function>)" not in compiled, compiled
     assert float(jnp.max(jnp.abs(want.rates - got.rates))) < 1e-8 * float(
         jnp.max(jnp.abs(want.rates)))
     assert got.rates.sharding.spec[0] == "c", got.rates.sharding

@@ -316,17 +316,7 @@ class AbstractSpline(eqx.Module):
         if all(batch_spec(x, 1) is None for x in (*flat, ts)):
             out = _at_kernel(self, flat, ts, order, frame)
         else:
-            # Per device on its own tracks (rotjax._sharding): the spline's shared arrays
-            # travel as a replicated argument (shard_map cannot close over arrays on an
-            # explicit mesh), its per-track arrays as placeholders (the kernel puts each
-            # track's in).
-            template = _with_leaves(self, [jnp.zeros(x.shape[1:], x.dtype) for x in flat])
-            arrays, rest = eqx.partition(template, eqx.is_array)
-
-            def kernel(*a):
-                return _at_kernel(eqx.combine(a[-1], rest), list(a[:-2]), a[-2], order, frame)
-
-            out = map_tracks(kernel, (*flat, ts), (arrays,), 1)
+            out = _at_sharded(self, flat, ts, order, frame)
         return out.reshape(batch + out.shape[1:])
 
     def _evaluate(self, t: ArrayLike, order: int, frame: str, side: str) -> Array:
@@ -349,13 +339,37 @@ class AbstractSpline(eqx.Module):
         return out[..., 0, :] if t.ndim == 0 else out
 
 
+@eqx.filter_jit
+def _at_sharded(spline: AbstractSpline, flat: list[Array], ts: Array, order: int,
+                frame: str) -> Array:
+    """:func:`_at_kernel` per device on its own tracks (:func:`rotjax._sharding.map_tracks`),
+    for tracks or times sharded over explicit mesh axes: the spline's shared arrays travel
+    as a replicated argument (``shard_map`` cannot close over arrays on an explicit
+    mesh), its per-track arrays as placeholders (the kernel puts each track's in).
+    Compiled as one program (module docstring of :mod:`rotjax._sharding`)."""
+    template = _with_leaves(spline, [jnp.zeros(x.shape[1:], x.dtype) for x in flat])
+    arrays, rest = eqx.partition(template, eqx.is_array)
+
+    def kernel(*a):
+        return _at_kernel(eqx.combine(a[-1], rest), list(a[:-2]), a[-2], order, frame)
+
+    return map_tracks(kernel, (*flat, ts), (arrays,), 1)
+
+
 def _on_sharded_times(spline: AbstractSpline, ts: Array, order: int, frame: str, side: str,
                       found: tuple) -> Array:
     """The curve (or a rate) at times ``ts (T,)`` sharded over explicit mesh axes: each
     device evaluates its own times (``jax.shard_map``) on a replicated copy of the
     spline, and the result ``(..., T, ·)`` is sharded along ``T`` like ``ts``. (Traced
-    directly, the segment search and the gathers by sharded indices do not type-check.)"""
+    directly, the segment search and the gathers by sharded indices do not type-check.)
+    Compiled as one program (:func:`_sharded_times`)."""
     mesh, spec = found
+    return _sharded_times(spline, ts, order, frame, side, mesh, tuple(spec))
+
+
+@eqx.filter_jit
+def _sharded_times(spline: AbstractSpline, ts: Array, order: int, frame: str, side: str,
+                   mesh, spec: tuple) -> Array:
     replicated = NamedSharding(mesh, P())
     spline = jax.tree.map(
         lambda x: jax.sharding.reshard(x, replicated) if eqx.is_array(x) else x, spline)

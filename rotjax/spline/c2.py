@@ -336,6 +336,16 @@ def _fallback(delta, h, ends, boundary, max_steps):
     return jax.vmap(jax.jit(one))(delta, ends)  # as in _solve
 
 
+@solver_jit
+def _fallback_tracks(delta, ends, h, boundary, max_steps):
+    """:func:`_fallback` per device on its own tracks when they are sharded over explicit
+    mesh axes (:func:`rotjax._sharding.map_tracks`), a plain call otherwise; one compiled
+    program either way (an eager ``shard_map`` runs op by op: this fallback took about
+    3 s a call on 16 tracks over 8 CPU devices that way)."""
+    return map_tracks(lambda d, e, h: _fallback(d, h, e, boundary, max_steps), (delta, ends),
+                      (h,), 1)
+
+
 def _robust_traced(delta, h, ends, boundary, max_steps):
     """Plain Newton for every track ``delta (B, K−1, 3)``, the continuation search (and
     a Newton polish) for the whole batch under a ``lax.cond`` when some track failed,
@@ -489,8 +499,7 @@ class C2Spline(AbstractSpline):
             # (:func:`~rotjax.spline._base.fallback_where_failed`)
             flat = (w.reshape((-1, k, 3)), ok, res)
             new = fallback_where_failed(
-                flat, ok, lambda d, e: map_tracks(
-                    lambda d, e, h: _fallback(d, h, e, boundary, max_steps), (d, e), (h,), 1),
+                flat, ok, lambda d, e: _fallback_tracks(d, e, h, boundary, max_steps),
                 (delta.reshape((-1, k - 1, 3)), ends.reshape((-1, 2, 3))),
             )
             if new is not flat:
