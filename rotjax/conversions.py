@@ -481,9 +481,20 @@ def from_davenport(axes: ArrayLike, order: str, angles: ArrayLike, degrees: bool
     ax, extrinsic = _davenport_axes(axes, order, (1, 2, 3),
                                     "from_davenport(axes, order, angles)")
     angles = check_last(angles, len(ax), "angles", "one angle per axis")
+    return compiled(_from_davenport, ("axes", "extrinsic", "degrees"))(
+        angles, axes=_static_axes(ax), extrinsic=extrinsic, degrees=bool(degrees))
+
+
+def _static_axes(ax: np.ndarray) -> tuple[tuple[float, ...], ...]:
+    """Validated axes ``(k, 3)`` as a hashable static argument of the compiled kernels
+    (one compilation per axes, order and shape)."""
+    return tuple(tuple(float(c) for c in row) for row in ax)
+
+
+def _from_davenport(angles: Array, *, axes: tuple, extrinsic: bool, degrees: bool) -> Array:
     if degrees:
         angles = angles / _DEG
-    qs = [_axis_rotation(n, angles[..., i]) for i, n in enumerate(ax)]
+    qs = [_axis_rotation(np.asarray(n), angles[..., i]) for i, n in enumerate(axes)]
     out = qs[0]
     for qk in qs[1:]:
         out = _mul(qk, out) if extrinsic else _mul(out, qk)
@@ -514,6 +525,12 @@ def as_davenport(q: ArrayLike, axes: ArrayLike, order: str, degrees: bool = Fals
         raise _swapped("q", "quaternions of shape (..., 4)", q, "as_davenport(q, axes, order)")
     ax, extrinsic = _davenport_axes(axes, order, (3,), "as_davenport(q, axes, order)")
     q = check_last(q, 4, "q")
+    return compiled(_as_davenport, ("axes", "extrinsic", "degrees"))(
+        q, axes=_static_axes(ax), extrinsic=extrinsic, degrees=bool(degrees))
+
+
+def _as_davenport(q: Array, *, axes: tuple, extrinsic: bool, degrees: bool) -> Array:
+    ax = np.asarray(axes)
     n1, n2, n3 = ax if extrinsic else ax[::-1]
     lam = float(np.arctan2(np.cross(n1, n3) @ n2, n1 @ n3))
     if lam == np.pi:  # n₃ = −n₁ exactly: λ = −π (atan2 gives ±π by the sign of a zero)
