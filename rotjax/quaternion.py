@@ -13,6 +13,7 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from rotjax._arrays import (
     Array,
@@ -119,7 +120,11 @@ def rotate(q: ArrayLike, v: ArrayLike) -> Array:
 def identity(shape: tuple[int, ...] | int = (), dtype: Any = None) -> Array:
     """Identity quaternions ``(1, 0, 0, 0)`` of shape ``shape + (4,)``."""
     shape = (shape,) if isinstance(shape, int) else tuple(shape)
-    dtype = jnp.result_type(float) if dtype is None else dtype
+    dtype = jnp.result_type(float) if dtype is None else jnp.dtype(dtype)
+    return compiled(_identity, ("shape", "dtype"))(shape=shape, dtype=dtype)
+
+
+def _identity(*, shape: tuple[int, ...], dtype: Any) -> Array:
     return jnp.zeros(shape + (4,), dtype).at[..., 0].set(1.0)
 
 
@@ -130,7 +135,11 @@ def random(key: Array, shape: tuple[int, ...] | int = (), dtype: Any = None) -> 
     canonicalized. ``key`` is a JAX PRNG key (``jax.random.key`` or ``PRNGKey``).
     """
     shape = (shape,) if isinstance(shape, int) else tuple(shape)
-    dtype = jnp.result_type(float) if dtype is None else dtype
+    dtype = jnp.result_type(float) if dtype is None else jnp.dtype(dtype)
+    return compiled(_random, ("shape", "dtype"))(key, shape=shape, dtype=dtype)
+
+
+def _random(key: Array, *, shape: tuple[int, ...], dtype: Any) -> Array:
     return _normalize(jax.random.normal(key, shape + (4,), dtype))
 
 
@@ -202,8 +211,12 @@ def approx_equal(p: ArrayLike, q: ArrayLike, atol: float | None = None) -> Array
     if atol is None:
         atol = max(1e-8, 16.0 * float(jnp.finfo(dtype).eps))
     atol = as_float_array(atol, "atol")
-    if is_concrete(atol) and not bool(jnp.all(atol >= 0)):
+    if is_concrete(atol) and not np.all(np.asarray(atol) >= 0):
         raise ValueError(f"atol: expected a tolerance >= 0 radians, got {atol}")
+    return compiled(_approx_equal)(p, q, atol)
+
+
+def _approx_equal(p: Array, q: Array, atol: Array) -> Array:
     return _distance(p, q) <= atol
 
 

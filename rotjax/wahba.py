@@ -25,6 +25,7 @@ from rotjax._arrays import (
     as_float_array,
     broadcast_batch,
     check_last,
+    compiled,
     is_concrete,
     safe_sqrt,
 )
@@ -96,7 +97,12 @@ def align_vectors(
             raise ValueError("weights: expected non-negative weights, got a negative one")
         dtype = jnp.result_type(dtype, w.dtype)
     broadcast_batch(("a", a.shape[:-2]), ("b", b.shape[:-2]), ("weights", w.shape[:-1]))
-    a, b, w = a.astype(dtype), b.astype(dtype), w.astype(dtype)
+    return compiled(_align_vectors)(a.astype(dtype), b.astype(dtype), w.astype(dtype))
+
+
+def _align_vectors(a: Array, b: Array, w: Array) -> tuple[Array, Array]:
+    """:func:`align_vectors` on validated arrays of one dtype (one compiled kernel)."""
+    n = a.shape[-2]
     if n == 1:
         q = _minimal_rotation(a[..., 0, :], b[..., 0, :])
     else:
@@ -104,7 +110,7 @@ def align_vectors(
         tr = bm[..., 0, 0] + bm[..., 1, 1] + bm[..., 2, 2]
         z = jnp.stack([bm[..., 2, 1] - bm[..., 1, 2], bm[..., 0, 2] - bm[..., 2, 0],
                        bm[..., 1, 0] - bm[..., 0, 1]], -1)
-        s = bm + jnp.swapaxes(bm, -1, -2) - tr[..., None, None] * jnp.eye(3, dtype=dtype)
+        s = bm + jnp.swapaxes(bm, -1, -2) - tr[..., None, None] * jnp.eye(3, dtype=a.dtype)
         top = jnp.concatenate([tr[..., None], z], -1)[..., None, :]
         bottom = jnp.concatenate([z[..., :, None], s], -1)
         k = jnp.concatenate([top, bottom], -2)
