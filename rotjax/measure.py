@@ -7,9 +7,9 @@ mode, one pass per order), so they are exact up to rounding, and everything is j
 and vmaps over batches of curves.
 
 Called outside ``jit`` on a curve that is an ``equinox.Module`` (every spline),
-:func:`geodesic_deviation` and :func:`speed_profile` run as one compiled program
-(``equinox.filter_jit``, the module's arrays traced, so a new curve of the same class and
-shapes reuses it). On any other callable they run op by op, as JAX runs an eager
+:func:`geodesic_deviation`, :func:`speed_profile` and :func:`torque_energy` run as one
+compiled program (``equinox.filter_jit``, the module's arrays traced, so a new curve of
+the same class and shapes reuses it). On any other callable they run op by op, as JAX runs an eager
 ``vmap``: each primitive compiled on its own (a CatmullRom spline's first
 ``geodesic_deviation`` took 99 compiles and 5.0 s that way), but the arrays a closure
 captures are never baked into a program as constants. Jit the caller to compile either
@@ -197,6 +197,14 @@ def torque_energy(curve: Curve, t0: ArrayLike = 0.0, t1: ArrayLike = 1.0, n: int
     through it, at all nodes at once."""
     t0 = _scalar_t(t0)
     t1 = _scalar_t(t1)
+    if n < 2 or n % 2:
+        raise ValueError(f"n: expected an even number of intervals >= 2, got {n}")
+    if isinstance(curve, eqx.Module):  # a spline: one compiled program (module docstring)
+        return _torque_energy_jit(curve, t0, t1, n)
+    return _torque_energy(curve, t0, t1, n)
+
+
+def _torque_energy(curve: Curve, t0: Array, t1: Array, n: int) -> Array:
     ts, w = _simpson_weights(n, t0, t1, curve)
     vectorized = getattr(curve, "angular_acceleration", None)
     if callable(vectorized):
@@ -207,6 +215,9 @@ def torque_energy(curve: Curve, t0: ArrayLike = 0.0, t1: ArrayLike = 1.0, n: int
         acc = jax.vmap(lambda s: angular_acceleration(curve, s))(ts)
     sq = sum(c**2 for c in split3(acc))
     return jnp.tensordot(w, sq, axes=(0, 0))
+
+
+_torque_energy_jit = eqx.filter_jit(_torque_energy)
 
 
 def commutativity_error(

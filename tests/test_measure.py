@@ -192,10 +192,10 @@ def test_float32_curve_stays_float32(x64):
 
 
 def test_a_spline_is_measured_by_one_compiled_program(x64):
-    """On an ``equinox.Module`` curve (a spline), ``geodesic_deviation`` and
-    ``speed_profile`` run jitted (its arrays traced): the same numbers as the op-by-op
-    path that a plain callable takes, and a second spline of the same class and shapes
-    compiles nothing."""
+    """On an ``equinox.Module`` curve (a spline), ``geodesic_deviation``,
+    ``speed_profile`` and ``torque_energy`` run jitted (its arrays traced): the same
+    numbers as the op-by-op path that a plain callable takes, and a second spline of the
+    same class and shapes compiles nothing."""
     from jax import monitoring
 
     from rotjax import spline as sp
@@ -213,16 +213,20 @@ def test_a_spline_is_measured_by_one_compiled_program(x64):
 
     monitoring.register_event_duration_secs_listener(count)
     try:
-        got = m.geodesic_deviation(a, 0.2, 2.9, n=62), m.speed_profile(a, ts)
+        got = (m.geodesic_deviation(a, 0.2, 2.9, n=62), m.speed_profile(a, ts),
+               m.torque_energy(a, 0.2, 2.9, n=62))
         first = list(compiles)
         del compiles[:]
         m.geodesic_deviation(b, 0.2, 2.9, n=62)
         m.speed_profile(b, ts)
+        m.torque_energy(b, 0.2, 2.9, n=62)
     finally:
         monitoring.unregister_event_duration_listener(count)
-    assert "jit(_geodesic_deviation)" in first and "jit(_speed_profile)" in first, first
+    for name in ("jit(_geodesic_deviation)", "jit(_speed_profile)", "jit(_torque_energy)"):
+        assert name in first, first
     assert compiles == [], compiles
     plain = (m.geodesic_deviation(lambda t: a(t), 0.2, 2.9, n=62),  # a closure: op by op
-             m.speed_profile(lambda t: a(t), ts))
+             m.speed_profile(lambda t: a(t), ts),
+             m.torque_energy(lambda t: a(t), 0.2, 2.9, n=62))
     for g, p in zip(jax.tree.leaves(got), jax.tree.leaves(plain), strict=True):
         np.testing.assert_allclose(g, p, rtol=1e-13)
