@@ -460,10 +460,11 @@ def _davenport_axes(axes: object, order: object, counts: tuple[int, ...], call: 
     return a, order == "extrinsic"
 
 
-def _axis_rotation(axis: np.ndarray, a: Array) -> Array:
+def _axis_rotation(axis: Array, a: Array) -> Array:
+    """The quaternion of a turn by ``a (...)`` about the unit ``axis (3,)``."""
     half = 0.5 * a
     c, s = jnp.cos(half), jnp.sin(half)
-    return stack(c, s * float(axis[0]), s * float(axis[1]), s * float(axis[2]))
+    return stack(c, s * axis[0], s * axis[1], s * axis[2])
 
 
 def from_davenport(axes: ArrayLike, order: str, angles: ArrayLike, degrees: bool = False
@@ -481,20 +482,16 @@ def from_davenport(axes: ArrayLike, order: str, angles: ArrayLike, degrees: bool
     ax, extrinsic = _davenport_axes(axes, order, (1, 2, 3),
                                     "from_davenport(axes, order, angles)")
     angles = check_last(angles, len(ax), "angles", "one angle per axis")
-    return compiled(_from_davenport, ("axes", "extrinsic", "degrees"))(
-        angles, axes=_static_axes(ax), extrinsic=extrinsic, degrees=bool(degrees))
+    # the axes an argument, not a static constant: one compilation per order, number of
+    # axes and shape, whatever the axes
+    return compiled(_from_davenport, ("extrinsic", "degrees"))(
+        angles, jnp.asarray(ax, angles.dtype), extrinsic=extrinsic, degrees=bool(degrees))
 
 
-def _static_axes(ax: np.ndarray) -> tuple[tuple[float, ...], ...]:
-    """Validated axes ``(k, 3)`` as a hashable static argument of the compiled kernels
-    (one compilation per axes, order and shape)."""
-    return tuple(tuple(float(c) for c in row) for row in ax)
-
-
-def _from_davenport(angles: Array, *, axes: tuple, extrinsic: bool, degrees: bool) -> Array:
+def _from_davenport(angles: Array, axes: Array, *, extrinsic: bool, degrees: bool) -> Array:
     if degrees:
         angles = angles / _DEG
-    qs = [_axis_rotation(np.asarray(n), angles[..., i]) for i, n in enumerate(axes)]
+    qs = [_axis_rotation(axes[i], angles[..., i]) for i in range(axes.shape[0])]
     out = qs[0]
     for qk in qs[1:]:
         out = _mul(qk, out) if extrinsic else _mul(out, qk)
@@ -525,12 +522,6 @@ def as_davenport(q: ArrayLike, axes: ArrayLike, order: str, degrees: bool = Fals
         raise _swapped("q", "quaternions of shape (..., 4)", q, "as_davenport(q, axes, order)")
     ax, extrinsic = _davenport_axes(axes, order, (3,), "as_davenport(q, axes, order)")
     q = check_last(q, 4, "q")
-    return compiled(_as_davenport, ("axes", "extrinsic", "degrees"))(
-        q, axes=_static_axes(ax), extrinsic=extrinsic, degrees=bool(degrees))
-
-
-def _as_davenport(q: Array, *, axes: tuple, extrinsic: bool, degrees: bool) -> Array:
-    ax = np.asarray(axes)
     n1, n2, n3 = ax if extrinsic else ax[::-1]
     lam = float(np.arctan2(np.cross(n1, n3) @ n2, n1 @ n3))
     if lam == np.pi:  # n₃ = −n₁ exactly: λ = −π (atan2 gives ±π by the sign of a zero)
@@ -539,13 +530,25 @@ def _as_davenport(q: Array, *, axes: tuple, extrinsic: bool, degrees: bool) -> A
     if flip:  # about −n₂ instead: λ ≤ 0
         n2, lam = -n2, -lam
     e3 = np.cross(n1, n2)
-    # q' = q_λ* ⊗ q in the frame (n₁, n₂, n₁ × n₂)
-    ql = np.array([np.cos(lam / 2), *(np.sin(lam / 2) * n2)])
-    qp = _mul(jnp.asarray(ql * [1.0, -1.0, -1.0, -1.0], q.dtype), q)
-    w, x, y, z = split4(qp)
-    frame = [x * float(e[0]) + y * float(e[1]) + z * float(e[2]) for e in (n1, n2, e3)]
+    # q' = q_λ* ⊗ q in the frame (n₁, n₂, n₁ × n₂); the constants (in float64 here, then
+    # in q's dtype) an argument of the kernel: one compilation per order, sign of λ and
+    # shape, whatever the axes
+    ql_conj = np.array([np.cos(lam / 2), *(-np.sin(lam / 2) * n2)])
+    consts = np.concatenate([ql_conj, n1, n2, e3, [lam]])
+    return compiled(_as_davenport, ("extrinsic", "flip", "degrees"))(
+        q, jnp.asarray(consts, q.dtype), extrinsic=extrinsic, flip=bool(flip),
+        degrees=bool(degrees))
+
+
+def _as_davenport(q: Array, consts: Array, *, extrinsic: bool, flip: bool,
+                  degrees: bool) -> Array:
+    """:func:`as_davenport` with ``consts (14,)``: ``q_λ*``, then ``n₁, n₂, n₁ × n₂`` and
+    ``λ``."""
+    w, x, y, z = split4(_mul(consts[:4], q))
+    frame = [x * consts[4 + 3 * j] + y * consts[5 + 3 * j] + z * consts[6 + 3 * j]
+             for j in range(3)]
     first, mid, third = (_euler(stack(w, *frame), [0, 1, 0], True)[..., i] for i in range(3))
-    mid = mid + lam
+    mid = mid + consts[13]
     if flip:
         mid = -mid
     out = stack(first, mid, third) if extrinsic else stack(third, mid, first)

@@ -226,7 +226,15 @@ def test_a_spline_is_measured_by_one_compiled_program(x64):
         assert name in first, first
     assert compiles == [], compiles
     plain = (m.geodesic_deviation(lambda t: a(t), 0.2, 2.9, n=62),  # a closure: op by op
-             m.speed_profile(lambda t: a(t), ts),
-             m.torque_energy(lambda t: a(t), 0.2, 2.9, n=62))
+             m.speed_profile(lambda t: a(t), ts))
+    # the energy against Simpson's rule written out on the spline's own accelerations (a
+    # closure's energy, op by op through two nested jvps, took about 8 s here)
+    nodes = np.linspace(0.2, 2.9, 63)
+    simpson = np.ones(63)
+    simpson[1:-1:2], simpson[2:-1:2] = 4.0, 2.0
+    acc = np.asarray(a.angular_acceleration(jnp.asarray(nodes)))  # (3, 63, 3)
+    np.testing.assert_allclose(got[2], np.sum(acc**2, -1) @ simpson * (2.7 / 62 / 3),
+                               rtol=1e-12)
+    got = got[:2]
     for g, p in zip(jax.tree.leaves(got), jax.tree.leaves(plain), strict=True):
         np.testing.assert_allclose(g, p, rtol=1e-13)
