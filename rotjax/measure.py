@@ -197,8 +197,6 @@ def torque_energy(curve: Curve, t0: ArrayLike = 0.0, t1: ArrayLike = 1.0, n: int
     through it, at all nodes at once."""
     t0 = _scalar_t(t0)
     t1 = _scalar_t(t1)
-    if n < 2 or n % 2:
-        raise ValueError(f"n: expected an even number of intervals >= 2, got {n}")
     if isinstance(curve, eqx.Module):  # a spline: one compiled program (module docstring)
         return _torque_energy_jit(curve, t0, t1, n)
     return _torque_energy(curve, t0, t1, n)
