@@ -491,24 +491,24 @@ def _fit_tracks(problem: _Problem, samples, weights, rates, sigma, gyro_sigma, s
     rtol, atol = _tolerances(dtype)
     sqrt_w = jnp.sqrt(weights)
 
-    if problem.closed_form and problem.gyro_times is None and problem.quad_times is None:
-        # Not rematerialized: the residuals' derivative is the closed form of
-        # _cumulative_orientation, whose linearization keeps just the curve's
-        # control-point Jacobian C (T, 4, 3, 3). Kept in the loop state, it serves every
-        # Jacobian product of a step (the 12 probes of the band, and the trust region's
-        # predicted reduction) by a contraction; rematerialized, each product rebuilt
-        # C. The walk clip's 31 joints, Huber, one device (`python -m benchmarks.fit`,
-        # mocap rows): 1.16 s → 0.85 s for the same 443 steps, 2.6 → 1.9 ms a
-        # track-step (README's mocap table).
-        residuals = problem.residuals
-    else:
-        # Rematerialized: optimistix keeps the residuals' linearization in its loop
-        # state, and without remat that is every intermediate of the spline code
-        # (measured on CumulativeBSpline before its closed form: about 840 arrays,
-        # each carried, selected and copied by the loop and its conds: 33k traced
-        # operations for one fit, 20k with remat; the fit's compile halves, its
-        # gradient's trace drops by a third).
-        residuals = jax.checkpoint(lambda d, a: problem.residuals(d, a))
+    # The residuals are not rematerialized (no ``jax.checkpoint``): optimistix keeps their
+    # linearization in its loop state, and every Jacobian product of a step (the probes
+    # of the band, the trust region's predicted reduction, the refinement's products and
+    # transposes) reuses it. Rematerialized, each of those products recomputed the
+    # residuals' primal in its own copy, which for C2Spline is a Newton solve with its
+    # while loop and its Jacobian's factorization. `python -m benchmarks.fit`'s synthetic
+    # shape (101 knots, 1 201 samples, one track, float32), trace + lower / XLA compile of
+    # _fit in a /tmp script, rematerialized against not, alternated in one session:
+    # ExpMapSpline 2.9 + 14.5, 2.6 + 17.3 s against 3.5 + 9.6, 4.0 + 11.9 s (13 124
+    # against 9 373 StableHLO operations); C2Spline 6.7 + 42.0 s against 6.3 + 21.4,
+    # 5.9 + 20.9 s (27 160 against 18 216 operations, 46 against 29 while loops); Squad
+    # 2.2 + 15.2 s against 3.6 + 11.9 s (one run); the benchmark itself in README
+    # ("Fitting splines to data"). The fit tests of the suite, whose splines are small, took
+    # about the same either way (231 and 236 s, one run each). For CumulativeBSpline
+    # without gyro or smoothing terms the linearization is just the closed form of
+    # _cumulative_orientation: the curve's control-point Jacobian C (T, 4, 3, 3), each
+    # product a contraction with it.
+    residuals = problem.residuals
 
     def one(base, samples, sqrt_w, rates):
         args = (base, samples, sqrt_w, rates, sigma, gyro_sigma, smoothing)
