@@ -235,12 +235,18 @@ class _Problem(eqx.Module):
         return self.kind is CumulativeBSpline
 
     def residuals(self, delta: Array, args) -> Array:
-        base, samples, sqrt_w, rates, sigma, gyro_sigma, smoothing = args
+        base, samples = args[:2]
         spline = self.spline(_mul(base, _exp(delta)))
         if self.closed_form:
             res = _cumulative_orientation(delta, base, self.knots, self.sample_times, samples)
         else:
             res = self.orientation(spline, samples)
+        return self.stack(spline, res, args)
+
+    def stack(self, spline: AbstractSpline, res: Array, args) -> Array:
+        """The solver's residual vector from the spline and its orientation residuals
+        ``res (T, 3)``."""
+        _, _, sqrt_w, rates, sigma, gyro_sigma, smoothing = args
         # Every part times sigma, so that the solver's residuals are in radians (its
         # tolerances are then in radians for both the keys and the residuals, whatever
         # sigma); the minimizer is that of E.
@@ -527,7 +533,8 @@ def _fit_tracks(problem: _Problem, samples, weights, rates, sigma, gyro_sigma, s
         keys = _mul(base, _exp(delta))
         spline = problem.spline(keys)
         res = problem.orientation(spline, samples)
-        r = problem.residuals(delta, args) / sigma
+        # from the same spline (built once here: a C2Spline's build is a Newton solve)
+        r = problem.stack(spline, res, args) / sigma
         ok = finite & (sol.result == optx.RESULTS.successful)
         if hasattr(spline, "converged"):  # the spline's own solve (C2Spline's Newton)
             ok = ok & spline.converged

@@ -309,16 +309,31 @@ def _tolerances(dtype) -> tuple[float, float]:
     return (1e-10, 1e-10) if jnp.finfo(dtype).bits == 64 else (2e-5, 2e-5)
 
 
+def _tracks(fn: Callable) -> Callable:
+    """``fn`` of one track mapped over the leading axis of its arguments: ``vmap`` of a
+    ``jit`` (one track traced once and batched as a jaxpr: the custom_jvp of the
+    implicit derivative is not traced again by the batching rules), or for a single
+    track a plain call with the axis added back, since a batched ``while`` loop selects
+    every carried value at every step (a fit's inner spline is one track: the program of
+    ``python -m benchmarks.fit``'s C2Spline fit lost 347 of its 16 526 StableHLO
+    operations this way)."""
+    def mapped(*args):
+        if args[0].shape[0] == 1:
+            out = fn(*(a[0] for a in args))
+            return jax.tree.map(lambda x: x[None], out)
+        return jax.vmap(jax.jit(fn))(*args)
+
+    return mapped
+
+
 @eqx.filter_jit  # only ever traced inside _build
 def _solve(delta, h, ends, boundary, max_steps):
     """Plain Newton for every track ``delta (B, K−1, 3)``, ``ends (B, 2, 3)``: one
     compilation per shape, dtype and options."""
     rtol, atol = _tolerances(delta.dtype)
-    # one track traced once and batched as a jaxpr (vmap of a jit: the custom_jvp of the
-    # implicit derivative is not traced again by the batching rules)
-    return jax.vmap(jax.jit(
+    return _tracks(
         lambda d, e: _newton(None, d, h, e, boundary, rtol, atol, max_steps)[:3]
-    ))(delta, ends)
+    )(delta, ends)
 
 
 @solver_jit
@@ -333,7 +348,7 @@ def _fallback(delta, h, ends, boundary, max_steps):
         y, _ = _search(stop(d), stop(h), stop(e), boundary, rtol, atol, max_steps, STAGES)
         return _newton(y, d, h, e, boundary, rtol, atol, max_steps)[:3]
 
-    return jax.vmap(jax.jit(one))(delta, ends)  # as in _solve
+    return _tracks(one)(delta, ends)
 
 
 @solver_jit
@@ -356,21 +371,21 @@ def _robust_traced(delta, h, ends, boundary, max_steps):
     rtol, atol = _tolerances(delta.dtype)
     stop = jax.lax.stop_gradient
     d0, h0, e0 = stop(delta), stop(h), stop(ends)
-    y, ok, res = jax.vmap(jax.jit(  # as in _solve
+    y, ok, res = _tracks(
         lambda d, e: _newton_root(None, d, h0, e, boundary, rtol, atol, max_steps)[:3]
-    ))(d0, e0)
+    )(d0, e0)
 
     def fix(_):
         def one(d, e):
             start, _ = _search(d, h0, e, boundary, rtol, atol, max_steps, STAGES)
             return _newton_root(start, d, h0, e, boundary, rtol, atol, max_steps)[:3]
 
-        again = jax.vmap(jax.jit(one))(d0, e0)
+        again = _tracks(one)(d0, e0)
         return tuple(jnp.where(ok.reshape((-1,) + (1,) * (a.ndim - 1)), a, b)
                      for a, b in zip((y, ok, res), again, strict=True))
 
     y, ok, res = jax.lax.cond(jnp.all(ok), lambda _: (y, ok, res), fix, None)
-    w = jax.vmap(jax.jit(lambda y, d, e: _attach(y, d, h, e, boundary)))(y, delta, ends)
+    w = _tracks(lambda y, d, e: _attach(y, d, h, e, boundary))(y, delta, ends)
     return w, ok, res
 
 
