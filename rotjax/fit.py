@@ -334,6 +334,18 @@ class _LeastSquaresStep(lx.AbstractLinearSolver):
         return True
 
 
+def _pairs(blocks: Array) -> Array:
+    """``pair[n, a, b] = J_{n,a}ᵀ J_{n,b}`` ``(R, w, w, 3, 3)`` of the blocks ``J_{n,a} =
+    blocks[n, a] (3 × 3)``, summed over the 3 residual components as unrolled products
+    (XLA fuses them into one loop; as an ``einsum``, a batched dot of ``R`` tiny
+    matrices took 607 µs against 269 µs for 1 201 rows and ``w = 4``, float32, medians
+    of 200 calls alternated, a `/tmp` script)."""
+    r, w, b, o = blocks.shape
+    flat = blocks.reshape(r, w * b, o)
+    p = sum(flat[:, :, None, k] * flat[:, None, :, k] for k in range(o))  # (R, w·b, w·b)
+    return p.reshape(r, w, b, w, b).transpose(0, 1, 3, 2, 4)
+
+
 class _WindowedNormal(_LeastSquaresStep):
     """The damped least-squares step ``min |A x − v|`` for optimistix's operator ``A = [J;
     √μ I]``, with the band of ``AᵀA`` read by forward-mode products only.
@@ -376,7 +388,7 @@ class _WindowedNormal(_LeastSquaresStep):
         slot_keys = self.windows[:, None] + jnp.arange(w)  # (R, w)
         # blocks[n, a, i, o] = ∂r_{n,o} / ∂δ_{windows[n] + a, i}
         blocks = jr[slot_keys % w, :, rows[:, None], :]  # (R, w, 3, 3)
-        pair = jnp.einsum("naio,nbjo->nabij", blocks, blocks)  # (R, w, w, 3, 3)
+        pair = _pairs(blocks)  # (R, w, w, 3, 3)
         band_w = 2 * w - 1
         offset = jnp.arange(w)[None, :] - jnp.arange(w)[:, None] + (w - 1)  # (a, b) -> d
         seg = slot_keys[:, :, None] * band_w + offset[None]  # (R, w, w)
@@ -404,7 +416,7 @@ class _WindowedNormal(_LeastSquaresStep):
             return x, lx.RESULTS.successful, {}
         k = v2.shape[0]
         w = self.width
-        contrib = jnp.einsum("naio,no->nai", blocks, v1)  # (R, w, 3)
+        contrib = sum(blocks[..., o] * v1[:, None, None, o] for o in range(3))  # (R, w, 3)
         keys = self.windows[:, None] + jnp.arange(w)
         atv = jax.ops.segment_sum(contrib.reshape((-1, 3)), keys.reshape(-1),
                                   num_segments=k) + sqrt_mu * v2
