@@ -32,7 +32,7 @@ import lineax as lx
 import optimistix as optx
 
 from rotjax._arrays import Array
-from rotjax._matrix import _inverse, _safe_inverse
+from rotjax._matrix import _inverse, _mm_summed, _mv_summed, _safe_inverse
 
 __all__ = [
     "probes",
@@ -43,22 +43,6 @@ __all__ = [
     "BlockBanded",
     "SymmetricImplicitAdjoint",
 ]
-
-
-def _mm(x: Array, y: Array) -> Array:
-    """``x @ y`` for blocks ``(b, b)``, as a broadcast product and a sum, which XLA fuses
-    with the arithmetic around it: inside the scans of :func:`factor` and :func:`solve`
-    a ``dot`` a block is a call of its own. Factor and solve of a band of 103 × 7 blocks
-    of 3 × 3 (a fit's step, float32, jitted; a `/tmp` script, medians of 300 calls
-    alternated with the ``@`` form): 0.150 ms against 0.571 ms, compiled in 0.41 s against
-    0.77 s, the same results to the bit; :func:`rotjax._matrix._mm`'s unrolled outer
-    products took 0.48 ms against 0.62 ms in a run of the same kind."""
-    return jnp.sum(x[:, :, None] * y[None, :, :], axis=1)
-
-
-def _mv(m: Array, v: Array) -> Array:
-    """``m @ v`` for a block ``(b, b)`` and ``v (b,)`` (see :func:`_mm`)."""
-    return jnp.sum(m * v[None, :], axis=1)
 
 
 def probes(n: int, b: int, p: int, dtype) -> Array:
@@ -114,15 +98,15 @@ def factor(band: Array, safe: bool = False) -> tuple[Array, Array, Array]:
         for k in range(w):  # L[i, i − w + k], j = i − w + k
             acc = a[k]
             for m in range(k):  # Σ over l = i − w + m < j of L[i, l] U[l, j]
-                acc = acc - _mm(lrow[m], u_prev[m, k - m])
-            lrow.append(_mm(acc, uinv_prev[k]))
+                acc = acc - _mm_summed(lrow[m], u_prev[m, k - m])
+            lrow.append(_mm_summed(acc, uinv_prev[k]))
         urow = []
         for k in range(w + 1):  # U[i, i + k]
             acc = a[w + k]
             for m in range(w):  # l = i − w + m, U[l, i + k] = u_prev[m, w − m + k]
                 off = w - m + k
                 if off <= w:
-                    acc = acc - _mm(lrow[m], u_prev[m, off])
+                    acc = acc - _mm_summed(lrow[m], u_prev[m, off])
             urow.append(acc)
         urow = jnp.stack(urow)
         uinv = _safe_inverse(urow[0])[0] if safe else _inverse(urow[0])
@@ -147,7 +131,7 @@ def solve(factors: tuple[Array, Array, Array], rhs: Array) -> Array:
         lrow, r = item
         y = r
         for k in range(w):
-            y = y - _mv(lrow[k], prev[k])
+            y = y - _mv_summed(lrow[k], prev[k])
         return jnp.concatenate([prev[1:], y[None]], axis=0), y
 
     _, y = jax.lax.scan(fwd, jnp.zeros((w, b), rhs.dtype), (lo, rhs))
@@ -156,8 +140,8 @@ def solve(factors: tuple[Array, Array, Array], rhs: Array) -> Array:
         urow, ui, yi = item
         acc = yi
         for k in range(1, w + 1):
-            acc = acc - _mv(urow[k], nxt[k - 1])
-        x = _mv(ui, acc)
+            acc = acc - _mv_summed(urow[k], nxt[k - 1])
+        x = _mv_summed(ui, acc)
         return jnp.concatenate([x[None], nxt[:-1]], axis=0), x
 
     _, x = jax.lax.scan(back, jnp.zeros((w, b), rhs.dtype), (up, uinv, y), reverse=True)

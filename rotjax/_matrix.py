@@ -59,6 +59,23 @@ def _mm(a: Array, b: Array, lead: bool = False) -> Array:
     return out
 
 
+def _mm_summed(x: Array, y: Array) -> Array:
+    """``x @ y`` for ``(..., n, m) @ (..., m, p)`` as one broadcast product and a sum over
+    ``m``, which XLA fuses with the arithmetic around it. For :mod:`rotjax._banded`'s
+    block LU, whose scans multiply single 3 × 3 blocks: there a ``dot`` a block is a call
+    of its own, and :func:`_mm`'s slices are more operations. Factor and solve of a band
+    of 103 × 7 blocks (float32, jitted; a `/tmp` script, medians of 300 calls alternated
+    with the ``@`` form): 0.150 ms against 0.571 ms, compiled in 0.41 s against 0.77 s,
+    the same results to the bit; with :func:`_mm`, 0.48 ms against 0.62 ms in a run of
+    the same kind."""
+    return jnp.sum(x[..., :, :, None] * y[..., None, :, :], axis=-2)
+
+
+def _mv_summed(m: Array, v: Array) -> Array:
+    """``m @ v`` for ``(..., n, m) @ (..., m)``, as :func:`_mm_summed`."""
+    return jnp.sum(m * v[..., None, :], axis=-1)
+
+
 def _eye_like(a: Array, lead: bool = False) -> Array:
     """The identity, or with ``a`` non-square the ``eye(rows, cols)``, broadcast to ``a``."""
     if lead:

@@ -416,7 +416,8 @@ class _WindowedNormal(_LeastSquaresStep):
             return x, lx.RESULTS.successful, {}
         k = v2.shape[0]
         w = self.width
-        contrib = sum(blocks[..., o] * v1[:, None, None, o] for o in range(3))  # (R, w, 3)
+        contrib = sum(blocks[..., o] * v1[:, None, None, o]  # (R, w, 3), as _pairs
+                      for o in range(blocks.shape[-1]))
         keys = self.windows[:, None] + jnp.arange(w)
         atv = jax.ops.segment_sum(contrib.reshape((-1, 3)), keys.reshape(-1),
                                   num_segments=k) + sqrt_mu * v2
