@@ -5,17 +5,32 @@ vectors ``r = θ n`` (private: no argument checks).
 (``q`` put into the canonical hemisphere first). ``_jacobian``: the left/right Jacobian
 of SO(3) or its inverse; the formulas and their sources are in :mod:`rotjax.so3`'s
 docstring. Taylor branches near θ = 0 use the "double where" (docs/conventions.md).
+
+``_exp`` and ``_log`` carry closed-form derivatives (custom JVPs, derived in their
+docstrings) instead of autodiff through their forwards' guards (scalings for extreme
+magnitudes, branch selections), whose derivative code was two to three times the
+forward's: every forward-mode product of :func:`rotjax.fit.fit_spline` and every
+gradient through a spline or a rotation vector goes through them. Alternated with the
+commit before, XLA compile of ``_fit`` at the fit benchmark's shape (101 knots, 1 201
+samples, float32, XLA:CPU's classic emitters): ``Squad`` 5.5–5.9 → 3.9–4.2 s,
+``ExpMapSpline`` 5.6–7.4 → 4.2–5.0 s, ``C2Spline`` 10.9–12.5 → 9.2–9.4 s; at run time,
+the gradient of ``sum(as_rotvec(q)²)`` over 2²⁰ quaternions 51–62 → 30–36 ms and
+``Squad.angular_velocity`` of 64 tracks at 2 000 times 61–69 → 32–46 ms. The forwards
+are unchanged.
 """
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
 from rotjax._arrays import Array, split3, split4, stack, stack_matrix, taylor_threshold
 from rotjax._quat import _hemisphere_sign
 
 
-def _log(q: Array) -> Array:
+def _log_scaled(q: Array) -> tuple[tuple[Array, Array, Array, Array], Array]:
+    """The components of ``q`` scaled by a power of two into the range where ``|q|²`` and
+    its powers stay finite (ordinary inputs unscaled), and the scale ``(...)``."""
     # θ = 2·atan2(|vec q|, |w|) and θ/|vec q| · vec q do not depend on |q|, so q is not
     # normalized: one pass and one atan2. Where |q|² would overflow or lose precision to
     # underflow (the thresholds of _quat._tame), q is first scaled by a power of two picked
@@ -39,7 +54,12 @@ def _log(q: Array) -> Array:
             jnp.where(n2 > 0, 2.0 ** (-3 * fi.minexp // 8), 2.0 ** (-3 * fi.minexp // 4 + 2)),
         ),
     ).astype(q.dtype)
-    w, x, y, z = (c * scale for c in (w, x, y, z))
+    return tuple(c * scale for c in (w, x, y, z)), scale
+
+
+@jax.custom_jvp
+def _log(q: Array) -> Array:
+    (w, x, y, z), _ = _log_scaled(q)
     # The hemisphere sign, folded into the factor: θ = 2·atan2(s, sign·w) ∈ [0, π].
     sign = _hemisphere_sign(stack(w, x, y, z))
     s2 = x * x + y * y + z * z
@@ -66,7 +86,44 @@ def _log(q: Array) -> Array:
     return f[..., None] * stack(x, y, z)
 
 
-def _exp(r: Array) -> Array:
+@_log.defjvp
+def _log_jvp(primals, tangents):
+    """``dr = J_r⁻¹(r) ω`` with the body rate ``ω = 2 vec(q* ⊗ dq)/|q|²`` and the inverse
+    right Jacobian ``J_r⁻¹ = I + ½ K + b K²``, ``K = hat(r)``, ``K² ω = r (r·ω) − θ² ω``,
+    ``b = 1/θ² − cot(θ/2)/(2θ)`` (:mod:`rotjax.so3` for the Jacobians and their sources),
+    with ``cot(θ/2) = |w|/|vec q|`` read off ``q`` (no trigonometry) and the series
+    ``1/12 + θ²/720 + θ⁴/30240 + θ⁶/1209600`` below :func:`taylor_threshold`. The
+    hemisphere sign cancels in ``q* ⊗ dq``; ``q`` and ``dq`` are scaled alike
+    (:func:`_log_scaled`); ``q = 0`` has a zero derivative, as through the forward."""
+    (q,), (dq,) = primals, tangents
+    r = _log(q)
+    (w, x, y, z), scale = _log_scaled(q)
+    dw, dx, dy, dz = (c * scale for c in split4(dq))
+    n2 = w * w + x * x + y * y + z * z
+    pos = n2 > 0
+    inv = jnp.where(pos, 2.0 / jnp.where(pos, n2, 1.0), 0.0)
+    ox = inv * (w * dx - x * dw + z * dy - y * dz)
+    oy = inv * (w * dy - y * dw + x * dz - z * dx)
+    oz = inv * (w * dz - z * dw + y * dx - x * dy)
+    rx, ry, rz = split3(r)
+    t2 = rx * rx + ry * ry + rz * rz
+    small = t2 < taylor_threshold(q.dtype)
+    t2s = jnp.where(small, 1.0, t2)
+    sv = jnp.sqrt(jnp.where(small, 1.0, x * x + y * y + z * z))
+    b_exact = 1.0 / t2s - jnp.abs(w) / (2.0 * jnp.sqrt(t2s) * sv)
+    b_series = 1.0 / 12.0 + t2 * (1.0 / 720.0 + t2 * (1.0 / 30240.0 + t2 / 1209600.0))
+    b = jnp.where(small, b_series, b_exact)
+    ro = rx * ox + ry * oy + rz * oz
+    return r, stack(
+        ox + 0.5 * (ry * oz - rz * oy) + b * (rx * ro - t2 * ox),
+        oy + 0.5 * (rz * ox - rx * oz) + b * (ry * ro - t2 * oy),
+        oz + 0.5 * (rx * oy - ry * ox) + b * (rz * ro - t2 * oz),
+    )
+
+
+def _exp_half(r: Array) -> tuple[Array, Array, Array, Array, Array]:
+    """``(θ², small, huge, v, θ/2)`` of :func:`_exp`: ``v = r`` or, where ``|r|²``
+    overflows, ``r · 2^(−k)``; ``θ/2`` is 1/2 where ``small``."""
     x, y, z = split3(r)
     t2 = x * x + y * y + z * z
     small = t2 < taylor_threshold(r.dtype)
@@ -84,6 +141,13 @@ def _exp(r: Array) -> Array:
     # A division by the power of two, not a product: XLA:CPU then writes θ/2 out, and the
     # loop of the sine reads θ/2 alone instead of r again (benchmarks/core.py).
     half = half / jnp.where(huge, 2.0 ** (1 - k), 2.0).astype(r.dtype)
+    return t2, small, huge, v, half
+
+
+@jax.custom_jvp
+def _exp(r: Array) -> Array:
+    t2, small, _, _, half = _exp_half(r)
+    k = jnp.finfo(r.dtype).maxexp // 2 + 2
     # vec = sin(θ/2)/θ · r, as (sin(θ/2)/(θ·2^(−k))) · (r·2^(−k)) where θ/2 ≥ 2^(k−3)
     # (1/θ would underflow near the largest θ): decided from θ/2 alone, for that loop.
     far = half >= 2.0 ** (k - 3)
@@ -97,6 +161,34 @@ def _exp(r: Array) -> Array:
     kk = jnp.where(small, k_series, k_exact)
     vec = r * jnp.where(far, 2.0**-k, 1.0).astype(r.dtype)[..., None]
     return jnp.concatenate([c[..., None], kk[..., None] * vec], axis=-1)
+
+
+@_exp.defjvp
+def _exp_jvp(primals, tangents):
+    """With ``h = θ/2``, ``n = r/θ`` and ``k = sin(h)/θ``: ``d cos h = −½ sin h (n·dr)`` and
+    ``d(k r) = k dr + (cos(h)/2 − k)(n·dr) n`` (a derivation: ``dθ = n·dr``,
+    ``dk = (cos(h)/2 − k) dθ/θ``), with ``n = r · (1/(2h))``, finite for any finite ``r``.
+    Below :func:`taylor_threshold`, in ``u = θ²``: ``d cos h = −(k/2)(r·dr)`` and
+    ``d(k r) = k dr + 2k'(u)(r·dr) r`` with ``k = 1/2 − u/48 + u²/3840 − u³/645120`` (the
+    forward's series) and ``2k'(u) = −1/24 + u/960 − u²/107520``."""
+    (r,), (dr,) = primals, tangents
+    q = _exp(r)
+    t2, small, _, _, half = _exp_half(r)
+    sh, ch = jnp.sin(half), jnp.cos(half)
+    # n = r/θ, and r itself where small (θ/2 is 1/2 there): (n·dr) n is then the term's
+    # r (r·dr) in both branches, and finite for any finite r
+    inv_t = 0.5 / half
+    nx, ny, nz = (c * inv_t for c in split3(r))
+    dx, dy, dz = split3(dr)
+    nd = nx * dx + ny * dy + nz * dz
+    u = jnp.where(small, t2, 0.0)
+    k_series = 0.5 + u * (-1.0 / 48.0 + u * (1.0 / 3840.0 + u * (-1.0 / 645120.0)))
+    m_series = -1.0 / 24.0 + u * (1.0 / 960.0 + u * (-1.0 / 107520.0))
+    k_exact = sh * inv_t
+    kk = jnp.where(small, k_series, k_exact)
+    m = jnp.where(small, m_series, 0.5 * ch - k_exact) * nd
+    return q, stack(-0.5 * jnp.where(small, k_series, sh) * nd,
+                    kk * dx + m * nx, kk * dy + m * ny, kk * dz + m * nz)
 
 
 def _coefficients(r: Array, inverse: bool) -> tuple[Array, Array, Array]:
