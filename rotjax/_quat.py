@@ -46,6 +46,12 @@ def _tame(q: Array) -> Array:
     ``|q|`` beyond about 1e19 or below 1e-15), ``q`` rescaled by ``1/max|q_i|``: for
     scale-invariant functions. Ordinary inputs pass through bit for bit; the scale is a
     constant to autodiff, which is exact for a scale-invariant function."""
+    return _tame_scaled(q)[0]
+
+
+def _tame_scaled(q: Array) -> tuple[Array, Array]:
+    """:func:`_tame`'s ``q`` and ``h (..., 1)``, the rescaled ``q`` being ``(q h) h``
+    (``h = 1`` for ordinary inputs)."""
     n2 = _norm2(q)
     fi = jnp.finfo(q.dtype)
     extreme = ~((n2 > float(fi.tiny) ** 0.5) & (n2 < float(fi.max) / 16))
@@ -53,9 +59,10 @@ def _tame(q: Array) -> Array:
     m = jnp.maximum(jnp.maximum(jnp.abs(w), jnp.abs(x)), jnp.maximum(jnp.abs(y), jnp.abs(z)))
     # two factors m^(−1/2): 1/m itself is subnormal (flushed to 0) for m > 8.5e37 in float32
     h = jax.lax.stop_gradient(jax.lax.rsqrt(jnp.where(extreme & (m > 0), m, 1.0)))[..., None]
-    return jnp.where(extreme[..., None], (q * h) * h, q)
+    return jnp.where(extreme[..., None], (q * h) * h, q), h
 
 
+@jax.custom_jvp
 def _normalize(q: Array) -> Array:
     q = _tame(q)
     n2 = _norm2(q)
@@ -68,6 +75,22 @@ def _normalize(q: Array) -> Array:
         jnp.where(zero, 0.0, y * inv),
         jnp.where(zero, 0.0, z * inv),
     ).astype(q.dtype)
+
+
+@_normalize.defjvp
+def _normalize_jvp(primals, tangents):
+    """``d(q/|q|) = (dq − u (u·dq))/|q|`` with ``u = q/|q|`` (the projection onto the
+    tangent space of the sphere), on :func:`_tame`'s rescaled ``q`` and ``dq``; 0 at
+    ``q = 0`` (the identity there, as the forward's). Closed form for compile time: the
+    derivative through the rescaling's selections was twice the forward's code."""
+    (q,), (dq,) = primals, tangents
+    u = _normalize(q)
+    qt, h = _tame_scaled(q)
+    dq = (dq * h) * h
+    n2 = _norm2(qt)
+    zero = n2 == 0
+    inv = jnp.where(zero, 0.0, jax.lax.rsqrt(jnp.where(zero, 1.0, n2)))
+    return u, ((dq - u * _dot(u, dq)[..., None]) * inv[..., None]).astype(u.dtype)
 
 
 def _hemisphere_sign(q: Array) -> Array:

@@ -9,11 +9,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from _cases import quats, shell_angles, unit
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rotjax._lie import _exp, _log
-from tests._cases import quats, shell_angles, unit
 
 # the tangent's error against autodiff's, relative to the tangent's size
 RTOL = {"float32": 3e-6, "float64": 1e-13}

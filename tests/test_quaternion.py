@@ -283,3 +283,22 @@ def test_power_and_approx_equal_bad_input():
         rj.power(q, jnp.ones(3))
     with pytest.raises(ValueError, match="atol"):
         rj.approx_equal(q, q, atol=-1.0)
+
+
+def test_normalize_derivative_matches_autodiff_of_its_forward(dtype):
+    """rotjax._quat._normalize's closed-form derivative against autodiff through its
+    forward (``.fun``), at ordinary, tiny and huge scales (its rescaling) and at q = 0."""
+    from rotjax._quat import _normalize
+
+    big = 1e30 if dtype == jnp.float32 else 1e200
+    q = quats(seed=4, n=30)
+    q = np.concatenate([q, 5.0 * q, q[:10] / big, q[:10] * big, np.zeros((1, 4))])
+    dq = np.random.default_rng(5).normal(size=q.shape) * np.maximum(
+        np.max(np.abs(q), axis=-1, keepdims=True), 1e-30)
+    q, dq = jnp.asarray(q, dtype), jnp.asarray(dq, dtype)
+    want = jax.jvp(_normalize.fun, (q,), (dq,))[1]
+    got = jax.jvp(_normalize, (q,), (dq,))[1]
+    assert bool(jnp.all(jnp.isfinite(got)))
+    scale = jnp.maximum(jnp.max(jnp.abs(want), axis=-1, keepdims=True), 1.0)
+    assert float(jnp.max(jnp.abs(got - want) / scale)) < 10 * TOL[jnp.dtype(dtype).name]
+
