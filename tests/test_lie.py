@@ -8,7 +8,6 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
-import pytest
 from _cases import quats, shell_angles, unit
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -59,16 +58,20 @@ def test_log_derivative_matches_autodiff(dtype):
     _check_jvp(_log, q, dtype, np.maximum(np.max(np.abs(q), axis=-1, keepdims=True), 1e-30))
 
 
-@pytest.mark.parametrize("theta", [0.0, 1e-9, 1e-3, np.pi - 1e-6, np.pi])
-def test_second_derivatives_finite(theta, x64, debug_nans):
+THETAS = np.array([0.0, 1e-9, 1e-3, np.pi - 1e-6, np.pi])
+
+
+def test_second_derivatives_finite(x64, debug_nans):
+    """Hessians finite and jacfwd = jacrev at θ = 0, 1e-9, 1e-3, π − 1e-6 and π (all five
+    in one batched, jitted program per function)."""
     axis = unit(np.array([0.3, -0.5, 0.8]))
-    r = jnp.asarray(axis * theta)
+    r = jnp.asarray(THETAS[:, None] * axis)
     q = _exp(r)
     for f, x in ((_exp, r), (_log, q), (lambda v: _log(_exp(v)), r)):
-        h = jax.hessian(lambda v, f=f: jnp.sum(jnp.sin(f(v))))(x)
+        h = jax.jit(jax.vmap(jax.hessian(lambda v, f=f: jnp.sum(jnp.sin(f(v))))))(x)
         assert bool(jnp.all(jnp.isfinite(h)))
-        j = jax.jacfwd(f)(x)
-        np.testing.assert_allclose(jax.jacrev(f)(x), j, atol=1e-12)
+        jf, jr = jax.jit(lambda x, f=f: (jax.vmap(jax.jacfwd(f))(x), jax.vmap(jax.jacrev(f))(x)))(x)
+        np.testing.assert_allclose(jr, jf, atol=1e-12)
 
 
 @settings(max_examples=40, deadline=None)
