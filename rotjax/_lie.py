@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 
 from rotjax._arrays import Array, split3, split4, stack, stack_matrix, taylor_threshold
-from rotjax._quat import _hemisphere_sign
+from rotjax._quat import _conj, _hemisphere_sign, _mul
 
 
 def _log_scaled(q: Array) -> tuple[tuple[Array, Array, Array, Array], Array]:
@@ -98,21 +98,18 @@ def _log_jvp(primals, tangents):
     (q,), (dq,) = primals, tangents
     r = _log(q)
     (w, x, y, z), scale = _log_scaled(q)
-    dw, dx, dy, dz = (c * scale for c in split4(dq))
+    qs = stack(w, x, y, z)
     n2 = w * w + x * x + y * y + z * z
     pos = n2 > 0
     inv = jnp.where(pos, 2.0 / jnp.where(pos, n2, 1.0), 0.0)
-    ox = inv * (w * dx - x * dw + z * dy - y * dz)
-    oy = inv * (w * dy - y * dw + x * dz - z * dx)
-    oz = inv * (w * dz - z * dw + y * dx - x * dy)
+    _, ox, oy, oz = (c * inv for c in split4(_mul(_conj(qs), dq * scale[..., None])))
     rx, ry, rz = split3(r)
     t2 = rx * rx + ry * ry + rz * rz
     small = t2 < taylor_threshold(q.dtype)
     t2s = jnp.where(small, 1.0, t2)
     sv = jnp.sqrt(jnp.where(small, 1.0, x * x + y * y + z * z))
     b_exact = 1.0 / t2s - jnp.abs(w) / (2.0 * jnp.sqrt(t2s) * sv)
-    b_series = 1.0 / 12.0 + t2 * (1.0 / 720.0 + t2 * (1.0 / 30240.0 + t2 / 1209600.0))
-    b = jnp.where(small, b_series, b_exact)
+    b = jnp.where(small, _inverse_b_series(t2), b_exact)
     ro = rx * ox + ry * oy + rz * oz
     return r, stack(
         ox + 0.5 * (ry * oz - rz * oy) + b * (rx * ro - t2 * ox),
@@ -121,9 +118,8 @@ def _log_jvp(primals, tangents):
     )
 
 
-def _exp_half(r: Array) -> tuple[Array, Array, Array, Array, Array]:
-    """``(θ², small, huge, v, θ/2)`` of :func:`_exp`: ``v = r`` or, where ``|r|²``
-    overflows, ``r · 2^(−k)``; ``θ/2`` is 1/2 where ``small``."""
+def _exp_half(r: Array) -> tuple[Array, Array, Array]:
+    """``(θ², small, θ/2)`` of :func:`_exp` (``θ/2`` is 1/2 where ``small``)."""
     x, y, z = split3(r)
     t2 = x * x + y * y + z * z
     small = t2 < taylor_threshold(r.dtype)
@@ -141,12 +137,23 @@ def _exp_half(r: Array) -> tuple[Array, Array, Array, Array, Array]:
     # A division by the power of two, not a product: XLA:CPU then writes θ/2 out, and the
     # loop of the sine reads θ/2 alone instead of r again (benchmarks/core.py).
     half = half / jnp.where(huge, 2.0 ** (1 - k), 2.0).astype(r.dtype)
-    return t2, small, huge, v, half
+    return t2, small, half
+
+
+def _sin_half_series(u: Array) -> Array:
+    """``sin(θ/2)/θ`` in ``u = θ²``: ``1/2 − u/48 + u²/3840 − u³/645120``."""
+    return 0.5 + u * (-1.0 / 48.0 + u * (1.0 / 3840.0 + u * (-1.0 / 645120.0)))
+
+
+def _inverse_b_series(t2: Array) -> Array:
+    """``1/θ² − cot(θ/2)/(2θ)`` in ``θ²``: ``1/12 + θ²/720 + θ⁴/30240 + θ⁶/1209600``, the
+    ``K²`` coefficient of ``J⁻¹`` near θ = 0."""
+    return 1.0 / 12.0 + t2 * (1.0 / 720.0 + t2 * (1.0 / 30240.0 + t2 / 1209600.0))
 
 
 @jax.custom_jvp
 def _exp(r: Array) -> Array:
-    t2, small, _, _, half = _exp_half(r)
+    t2, small, half = _exp_half(r)
     k = jnp.finfo(r.dtype).maxexp // 2 + 2
     # vec = sin(θ/2)/θ · r, as (sin(θ/2)/(θ·2^(−k))) · (r·2^(−k)) where θ/2 ≥ 2^(k−3)
     # (1/θ would underflow near the largest θ): decided from θ/2 alone, for that loop.
@@ -156,7 +163,7 @@ def _exp(r: Array) -> Array:
     # in float32, and the overflow would make the unused branch's derivative NaN.
     u = jnp.where(small, t2, 0.0)
     c_series = 1.0 + u * (-1.0 / 8.0 + u * (1.0 / 384.0 + u * (-1.0 / 46080.0)))
-    k_series = 0.5 + u * (-1.0 / 48.0 + u * (1.0 / 3840.0 + u * (-1.0 / 645120.0)))
+    k_series = _sin_half_series(u)
     c = jnp.where(small, c_series, jnp.cos(half))
     kk = jnp.where(small, k_series, k_exact)
     vec = r * jnp.where(far, 2.0**-k, 1.0).astype(r.dtype)[..., None]
@@ -173,7 +180,7 @@ def _exp_jvp(primals, tangents):
     forward's series) and ``2k'(u) = −1/24 + u/960 − u²/107520``."""
     (r,), (dr,) = primals, tangents
     q = _exp(r)
-    t2, small, _, _, half = _exp_half(r)
+    t2, small, half = _exp_half(r)
     sh, ch = jnp.sin(half), jnp.cos(half)
     # n = r/θ, and r itself where small (θ/2 is 1/2 there): (n·dr) n is then the term's
     # r (r·dr) in both branches, and finite for any finite r
@@ -182,7 +189,7 @@ def _exp_jvp(primals, tangents):
     dx, dy, dz = split3(dr)
     nd = nx * dx + ny * dy + nz * dz
     u = jnp.where(small, t2, 0.0)
-    k_series = 0.5 + u * (-1.0 / 48.0 + u * (1.0 / 3840.0 + u * (-1.0 / 645120.0)))
+    k_series = _sin_half_series(u)
     m_series = -1.0 / 24.0 + u * (1.0 / 960.0 + u * (-1.0 / 107520.0))
     k_exact = sh * inv_t
     kk = jnp.where(small, k_series, k_exact)
@@ -205,9 +212,7 @@ def _coefficients(r: Array, inverse: bool) -> tuple[Array, Array, Array]:
         tiny = jnp.finfo(r.dtype).tiny ** 0.5
         sh = jnp.where(jnp.abs(sh) < tiny, jnp.where(sh < 0, -tiny, tiny), sh)
         b_exact = 1.0 / t2s - jnp.cos(half) / (2.0 * t * sh)
-        # 1/θ² − cot(θ/2)/(2θ) = 1/12 + θ²/720 + θ⁴/30240 + θ⁶/1209600 + …
-        b_series = 1.0 / 12.0 + t2 * (1.0 / 720.0 + t2 * (1.0 / 30240.0 + t2 / 1209600.0))
-        b = jnp.where(small, b_series, b_exact)
+        b = jnp.where(small, _inverse_b_series(t2), b_exact)
     else:
         a_exact = (1.0 - jnp.cos(t)) / t2s
         b_exact = (t - jnp.sin(t)) / (t2s * t)
