@@ -7,6 +7,13 @@ Body angular velocity ``ω_b = 2 vec(q* ⊗ q̇)``, space ``ω_s = 2 vec(q̇ ⊗
 scalar ``t``, or at all times of an array ``t`` at once when each output depends on its
 own time only (a spline). ``ω̇_s = R ω̇_b`` since
 ``d/dt (R ω_b) = R (ω_b × ω_b + ω̇_b)``.
+
+:func:`normalized_rates` and :func:`exp_rates` are the closed forms of ``(ω_b, ω̇_b)``
+for the two curve shapes most splines are made of, ``p(t)/|p(t)|`` and ``q₀ ⊗ exp(r(t))``,
+given the derivatives of ``p`` or ``r``: the same values as the nested forward passes, in
+a program a third to a half of their size (which every further derivative, such as
+:func:`rotjax.fit.fit_spline`'s linearization of its gyro and smoothing terms,
+differentiates again).
 """
 
 from __future__ import annotations
@@ -16,8 +23,9 @@ from collections.abc import Callable
 import jax
 import jax.numpy as jnp
 
-from rotjax._arrays import Array
-from rotjax._quat import _conj, _mul
+from rotjax._arrays import Array, cross3, split3
+from rotjax._lie import _coefficients, _curvature, _slopes
+from rotjax._quat import _conj, _dot, _mul
 
 FRAMES = ("body", "space")
 
@@ -53,3 +61,35 @@ def rates(
         lambda s: _q_and_omega(curve, s, frame), (t,), (jnp.ones_like(t),)
     )
     return q, w, wdot
+
+
+def normalized_rates(p: Array, pd: Array, pdd: Array) -> tuple[Array, Array]:
+    """Body ``(ω, ω̇)`` of ``q = p/|p|`` from ``p, ṗ, p̈ (..., 4)``. A derivation: ``q̇ =
+    ṗ/|p| − p (d|p|/dt)/|p|²``, and ``q* ⊗ p = |p|`` is real, so ``ω = 2 vec(q* ⊗ q̇) =
+    2 vec(p* ⊗ ṗ)/|p|²``; differentiating, ``ṗ* ⊗ ṗ = |ṗ|²`` is real too, so ``ω̇ =
+    2 vec(p* ⊗ p̈)/|p|² − ω · 2(p·ṗ)/|p|²``. Both are 0 where ``p = 0`` (as the derivative
+    of :func:`rotjax._quat._normalize` there)."""
+    n2 = _dot(p, p)
+    ok = n2 > 0
+    inv = jnp.where(ok, 1.0 / jnp.where(ok, n2, 1.0), 0.0)[..., None]
+    pc = _conj(p)
+    omega = 2.0 * _mul(pc, pd)[..., 1:] * inv
+    return omega, 2.0 * _mul(pc, pdd)[..., 1:] * inv - omega * (2.0 * _dot(p, pd)[..., None] * inv)
+
+
+def exp_rates(r: Array, rd: Array, rdd: Array) -> tuple[Array, Array]:
+    """Body ``(ω, ω̇)`` of ``q = q₀ ⊗ exp(r)`` (``q₀`` constant) from ``r, ṙ, r̈ (..., 3)``:
+    ``ω = J_r(r) ṙ`` (the right Jacobian, :func:`rotjax._lie._jacobian`) and ``ω̇ = J_r(r) r̈
+    + (∂J_r(r)[ṙ]) ṙ`` (:func:`rotjax._lie._curvature`), with ``J_r(r) v = v − a r × v +
+    b ((r·v) r − θ² v)``, ``θ² = |r|²`` and ``a, b`` of :func:`rotjax._lie._coefficients`
+    (``J_r = I − a K + b K²``, ``K = hat(r)``, ``K² = r rᵀ − θ² I``)."""
+    a, b, t2 = _coefficients(r, inverse=False)
+    a, b, t2 = a[..., None], b[..., None], t2[..., None]
+
+    def jr(v):
+        x, y, z = split3(r)
+        vx, vy, vz = split3(v)
+        rv = (x * vx + y * vy + z * vz)[..., None]
+        return v - a * cross3(r, v) + b * (rv * r - t2 * v)
+
+    return jr(rd), jr(rdd) + _curvature(r, rd, _slopes(r))

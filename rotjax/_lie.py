@@ -24,7 +24,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from rotjax._arrays import Array, split3, split4, stack, stack_matrix, taylor_threshold
+from rotjax._arrays import Array, cross3, split3, split4, stack, stack_matrix, taylor_threshold
 from rotjax._quat import _conj, _hemisphere_sign, _mul
 
 
@@ -262,3 +262,22 @@ def _jacobian(r: Array, inverse: bool, sign: float) -> Array:
             (-a * y + b * x * z, a * x + b * y * z, d + b * z * z),
         )
     ).astype(r.dtype)
+
+
+def _curvature(delta: Array, v: Array, slopes_: tuple[Array, Array, Array]) -> Array:
+    """``(∂J_r(Δ)[v]) v``, the derivative of ``J_r`` at ``Δ`` in the direction ``v``,
+    applied to ``v``. With ``J_r(r) = I − a K + b K²``, ``K = hat(r)``, ``K² = r rᵀ − θ² I``
+    and ``a, b`` functions of ``θ² = |r|²`` (:func:`_coefficients`):
+    ``∂J_r[v] = −2(r·v) a' K − a hat(v) + 2(r·v) b' K² + b (v rᵀ + r vᵀ − 2(r·v) I)``, and
+    since ``hat(v) v = 0``:
+    ``(∂J_r[v]) v = −2(r·v) a' (r × v) + 2(r·v) b' ((r·v) r − θ² v) + b (|v|² r − (r·v) v)``.
+    """
+    da, db, b = slopes_
+    dx, dy, dz = split3(delta)
+    vx, vy, vz = split3(v)
+    rv = dx * vx + dy * vy + dz * vz
+    vv = vx * vx + vy * vy + vz * vz
+    t2 = dx * dx + dy * dy + dz * dz
+    ca, cb = -2.0 * rv * da, 2.0 * rv * db
+    return (ca[..., None] * cross3(delta, v) + (cb * rv + b * vv)[..., None] * delta
+            - (cb * t2 + b * rv)[..., None] * v)

@@ -14,7 +14,9 @@ Angular velocity is ``ω_b = 2 vec(q* ⊗ q̇)`` (body) or ``2 vec(q̇ ⊗ q*)``
 ``q̇`` from ``jax.jvp`` of the segment formula in ``t`` (docs/conventions.md); the angular
 acceleration is the ``t``-derivative of the same vector, by a nested ``jax.jvp``. Every
 output depends only on its own ``t``, so one ``jvp`` with a tangent of ones gives the
-derivative at all ``T`` times at once; the values equal :mod:`rotjax.measure`'s.
+derivative at all ``T`` times at once; the values equal :mod:`rotjax.measure`'s. A class
+with a closed form overrides :meth:`AbstractSpline._segment_rates`
+(:class:`~rotjax.spline.CumulativeBSpline`).
 """
 
 from __future__ import annotations
@@ -43,7 +45,7 @@ from rotjax._arrays import (
     is_concrete,
     promote,
 )
-from rotjax._kinematics import _check_frame, rates
+from rotjax._kinematics import _check_frame, normalized_rates, rates
 from rotjax._neighbors import _unflip
 from rotjax._quat import _normalize, _rotate
 from rotjax._sharding import axis_names, batch_spec, map_tracks
@@ -238,10 +240,21 @@ class AbstractSpline(eqx.Module):
     def _segment(self, idx: Array, t: Array) -> Array:
         """The curve of segment ``idx (T,)`` (int) at times ``t (T,)``: ``(..., T, 4)``."""
 
+    def _segment_rates(self, idx: Array, t: Array) -> tuple[Array, Array, Array]:
+        """``(q, ω_b, ω̇_b)`` of segment ``idx (T,)`` at ``t (T,)``, each ``(..., T, ·)``:
+        by default two nested forward passes through :meth:`_segment` (module
+        docstring); a class with a closed form overrides it."""
+        return rates(lambda x: self._segment(idx, x), t)
+
     def _local(self, idx: Array, t: Array) -> Array:
         """``u = (t − b_i) / (b_{i+1} − b_i)``, the segment's own parameter (0 to 1 inside)."""
         b = self.breaks
         return (t - b[idx]) / (b[idx + 1] - b[idx])
+
+    def _local_rate(self, idx: Array) -> Array:
+        """``du/dt = 1/(b_{i+1} − b_i)`` of segment ``idx (T,)``, ``(T,)``."""
+        b = self.breaks
+        return 1.0 / (b[idx + 1] - b[idx])
 
     def segment_index(self, t: ArrayLike) -> Array:
         """Segment of each time, ``(T,)`` int (or a scalar): ``searchsorted`` on the
@@ -445,14 +458,24 @@ def _values(spline: AbstractSpline, ts: Array, left: Array) -> Array:
 def _derivatives(spline: AbstractSpline, ts: Array, left: Array) -> tuple[Array, Array, Array]:
     """``(q, ω_b, ω̇_b)`` at ``ts`` (:func:`rotjax._kinematics.rates`, each segment held
     fixed; ``ω_s = R ω_b`` and ``ω̇_s = R ω̇_b``)."""
-    idx = _index(spline, ts, left)
-    return rates(lambda x: spline._segment(idx, x), ts)
+    return spline._segment_rates(_index(spline, ts, left), ts)
 
 
 def gather(coeffs: Array, idx: Array) -> Array:
     """``coeffs[..., idx, :, :]``: per-segment coefficients ``(..., S, n, c)`` at ``idx
     (T,)``, giving ``(..., T, n, c)``."""
     return jnp.take(coeffs, idx, axis=-3)
+
+
+def horner_rates(c: Array, u: Array, rate: Array) -> tuple[Array, Array, Array]:
+    """:func:`horner` and its first two derivatives in ``t``, ``(..., T, c)`` each, for
+    ``u`` with ``du/dt = rate (T,)`` (:meth:`AbstractSpline._local_rate`)."""
+    n = c.shape[-2]
+    k = np.arange(1, n, dtype=float)
+    d1 = horner(c[..., 1:, :] * jnp.asarray(k[:, None], c.dtype), u)
+    d2 = horner(c[..., 2:, :] * jnp.asarray((k[:-1] * k[1:])[:, None], c.dtype), u)
+    rate = rate[:, None]
+    return horner(c, u), d1 * rate, d2 * (rate * rate)
 
 
 def horner(c: Array, u: Array) -> Array:
@@ -487,6 +510,12 @@ class AbstractQuaternionCubic(AbstractSpline):
 
     def _segment(self, idx: Array, t: Array) -> Array:
         return _normalize(horner(gather(self.coeffs, idx), self._local(idx, t)))
+
+    def _segment_rates(self, idx: Array, t: Array) -> tuple[Array, Array, Array]:
+        """Closed form (:func:`rotjax._kinematics.normalized_rates` of the cubic)."""
+        p, pd, pdd = horner_rates(gather(self.coeffs, idx), self._local(idx, t),
+                                  self._local_rate(idx))
+        return (_normalize(p), *normalized_rates(p, pd, pdd))
 
 
 @functools.partial(jax.jit, static_argnums=2)

@@ -13,10 +13,11 @@ import numpy as np
 import optimistix as optx
 
 from rotjax import _banded
-from rotjax._arrays import Array, ArrayLike, cross3, is_concrete, split3
+from rotjax._arrays import Array, ArrayLike, is_concrete
 from rotjax._banded import BlockBanded
 from rotjax._compile import solver_jit
-from rotjax._lie import _exp, _jacobian, _log, _slopes
+from rotjax._kinematics import exp_rates
+from rotjax._lie import _curvature, _exp, _jacobian, _log, _slopes
 from rotjax._neighbors import _unflip
 from rotjax._quat import _conj, _distance, _mul
 from rotjax._sharding import map_tracks
@@ -28,6 +29,7 @@ from rotjax.spline._base import (
     fallback_where_failed,
     gather,
     horner,
+    horner_rates,
     promote_normalize,
 )
 from rotjax.spline._cubic import slopes
@@ -48,25 +50,6 @@ def _geometry(delta: Array) -> tuple[Array, Array, tuple[Array, Array, Array]]:
     scalars ``(a'(θ²), b'(θ²), b(θ²))`` of its derivative (:func:`_curvature`)."""
     return (_jacobian(delta, inverse=True, sign=-1.0),
             _jacobian(delta, inverse=False, sign=-1.0), _slopes(delta))
-
-
-def _curvature(delta: Array, v: Array, slopes_: tuple[Array, Array, Array]) -> Array:
-    """``(∂J_r(Δ)[v]) v``, the derivative of ``J_r`` at ``Δ`` in the direction ``v``,
-    applied to ``v``. With ``J_r(r) = I − a K + b K²``, ``K = hat(r)``, ``K² = r rᵀ − θ² I``
-    and ``a, b`` functions of ``θ² = |r|²`` (:func:`rotjax._lie._coefficients`):
-    ``∂J_r[v] = −2(r·v) a' K − a hat(v) + 2(r·v) b' K² + b (v rᵀ + r vᵀ − 2(r·v) I)``, and
-    since ``hat(v) v = 0``:
-    ``(∂J_r[v]) v = −2(r·v) a' (r × v) + 2(r·v) b' ((r·v) r − θ² v) + b (|v|² r − (r·v) v)``.
-    """
-    da, db, b = slopes_
-    dx, dy, dz = split3(delta)
-    vx, vy, vz = split3(v)
-    rv = dx * vx + dy * vy + dz * vz
-    vv = vx * vx + vy * vy + vz * vz
-    t2 = dx * dx + dy * dy + dz * dz
-    ca, cb = -2.0 * rv * da, 2.0 * rv * db
-    return (ca[..., None] * cross3(delta, v) + (cb * rv + b * vv)[..., None] * delta
-            - (cb * t2 + b * rv)[..., None] * v)
 
 
 def _segments(w: Array, delta: Array, h: Array, jinv: Array) -> tuple[Array, Array, Array]:
@@ -540,3 +523,10 @@ class C2Spline(AbstractSpline):
         u = self._local(idx, t)
         r = horner(gather(self.coeffs, idx), u)
         return _mul(jnp.take(self.keys, idx, axis=-2), _exp(r))
+
+    def _segment_rates(self, idx: Array, t: Array) -> tuple[Array, Array, Array]:
+        """Closed form (:func:`rotjax._kinematics.exp_rates` of the cubic ``r``; the key
+        in front does not change body rates)."""
+        r, rd, rdd = horner_rates(gather(self.coeffs, idx), self._local(idx, t),
+                                  self._local_rate(idx))
+        return (_mul(jnp.take(self.keys, idx, axis=-2), _exp(r)), *exp_rates(r, rd, rdd))

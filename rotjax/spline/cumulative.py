@@ -6,12 +6,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from rotjax._arrays import Array, ArrayLike
+from rotjax._arrays import Array, ArrayLike, cross3
 from rotjax._lie import _exp, _jacobian, _log
 from rotjax._matrix import _mm
 from rotjax._neighbors import _unflip
 from rotjax._quat import _conj, _mul, _rotate
-from rotjax.spline._base import AbstractSpline, check_knots, horner
+from rotjax.spline._base import AbstractSpline, check_knots, horner, horner_rates
 
 __all__ = ["CumulativeBSpline"]
 
@@ -138,6 +138,29 @@ class CumulativeBSpline(AbstractSpline):
         for c in range(3):
             q = _mul(q, e[..., c, :])
         return q, bt, w, e
+
+    def _segment_rates(self, idx: Array, t: Array) -> tuple[Array, Array, Array]:
+        """``(q, ω_b, ω̇_b)`` in closed form, by the recursion over the three factors
+        (that of Sommer et al. 2020, cited at :meth:`_control_jacobian`, derived here in
+        the body frame). With
+        ``q_c = q_{c−1} ⊗ e_c``, ``e_c = exp(B̃_c ω_c)`` and ``ω_c`` fixed on the segment,
+        ``q_c* ⊗ q̇_c`` gives ``Ω_c = R(e_c)ᵀ Ω_{c−1} + B̃'_c ω_c`` (``Ω_{−1} = 0``: the
+        key ``q_s`` is constant); its derivative, with ``d/dt R(e_c)ᵀ = −[B̃'_c ω_c]×
+        R(e_c)ᵀ`` and ``ω_c × ω_c = 0``, is ``Ω̇_c = R(e_c)ᵀ Ω̇_{c−1} + B̃'_c Ω_c × ω_c +
+        B̃''_c ω_c``; ``Ω_2`` and ``Ω̇_2`` are the curve's. ``'`` is ``d/dt = (1/h) d/du``
+        on a span of length ``h``. The same values as the default nested forward passes
+        (to rounding), in a program about a third of their size (what the fit's gyro and
+        smoothing terms differentiate once more)."""
+        q, _, w, e = self._chain(idx, t)
+        _, d1, d2 = horner_rates(self.basis[idx], self._local(idx, t), self._local_rate(idx))
+        omega = d1[:, 0, None] * w[..., 0, :]
+        alpha = d2[:, 0, None] * w[..., 0, :]
+        for k in (1, 2):
+            back = _conj(e[..., k, :])
+            omega = _rotate(back, omega) + d1[:, k, None] * w[..., k, :]
+            alpha = (_rotate(back, alpha) + d1[:, k, None] * cross3(omega, w[..., k, :])
+                     + d2[:, k, None] * w[..., k, :])
+        return q, omega, alpha
 
     def _control_jacobian(self, t: Array) -> tuple[Array, Array, Array]:
         """``(idx (T,), q (..., T, 4), C (..., T, 4, 3, 3))``: the curve at ``t (T,)``

@@ -8,9 +8,10 @@ import jax
 import jax.numpy as jnp
 
 from rotjax._arrays import Array, ArrayLike
+from rotjax._kinematics import exp_rates
 from rotjax._lie import _exp, _log
 from rotjax._neighbors import _expmap_unwrap
-from rotjax.spline._base import AbstractSpline, check_knots, gather, horner
+from rotjax.spline._base import AbstractSpline, check_knots, gather, horner, horner_rates
 from rotjax.spline._cubic import hermite, slopes
 
 __all__ = ["ExpMapSpline"]
@@ -42,6 +43,12 @@ class ExpMapSpline(AbstractSpline):
 
     def _segment(self, idx: Array, t: Array) -> Array:
         return _exp(horner(gather(self.coeffs, idx), self._local(idx, t)))
+
+    def _segment_rates(self, idx: Array, t: Array) -> tuple[Array, Array, Array]:
+        """Closed form (:func:`rotjax._kinematics.exp_rates` of the cubic ``r``)."""
+        r, rd, rdd = horner_rates(gather(self.coeffs, idx), self._local(idx, t),
+                                  self._local_rate(idx))
+        return (_exp(r), *exp_rates(r, rd, rdd))
 
 
 @jax.jit

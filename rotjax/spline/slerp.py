@@ -54,6 +54,11 @@ class Slerp(AbstractSpline):
         q = jnp.take(self.keys, idx, axis=-2)
         return _mul(q, _exp(jnp.take(self.arcs, idx, axis=-2) * u[:, None]))
 
+    def _segment_rates(self, idx: Array, t: Array) -> tuple[Array, Array, Array]:
+        """Closed form: ``ω_b = L_i/h_i`` on the segment, ``ω̇_b = 0``."""
+        omega = jnp.take(self.arcs, idx, axis=-2) * self._local_rate(idx)[:, None]
+        return self._segment(idx, t), omega, jnp.zeros_like(omega)
+
 
 @jax.jit
 def _fit(keys: Array) -> tuple[Array, Array]:
