@@ -5,6 +5,9 @@ at the identity and at and near π under debug_nans, and a property test of C2Sp
 
 from __future__ import annotations
 
+import functools
+
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -15,7 +18,7 @@ from hypothesis import strategies as st
 from test_spline import BUILD, CLASSES, K, build, jumps, sample_times, scale, track
 
 import rotjax as rj
-from rotjax.spline import C2Spline, CatmullRom
+from rotjax.spline import AbstractSpline, C2Spline, CatmullRom
 
 # ---------------------------------------------------------------- shapes, jit, grad
 
@@ -96,6 +99,68 @@ def test_jacobians_finite_at_identity_and_pi(cls, debug_nans):
         keys = special_keys(case)
         for jac in JAC[cls]:
             assert np.all(np.isfinite(jac(keys))), case
+
+
+CLOSED = [c for c in CLASSES if c._segment_rates is not AbstractSpline._segment_rates]
+
+
+def _project(t: jax.Array, x: jax.Array) -> jax.Array:
+    """``t``; for ``(..., 4)`` arrays, each row with its component along ``x``'s removed."""
+    if x.ndim == 0 or x.shape[-1] != 4:
+        return t
+    n2 = jnp.sum(x * x, -1, keepdims=True)
+    return t - x * jnp.sum(x * t, -1, keepdims=True) / jnp.where(n2 > 0, n2, 1.0)
+
+
+def _tangent(x: jax.Array, rng: np.random.Generator) -> jax.Array:
+    """A random tangent of ``x``; for ``(..., 4)`` arrays, orthogonal to each row."""
+    return _project(jnp.asarray(rng.normal(size=x.shape), x.dtype), x)
+
+
+@pytest.mark.parametrize("cls", CLOSED, ids=lambda c: c.__name__)
+def test_closed_form_rates_match_nested_forward_passes(cls, x64, debug_nans):
+    """A class's closed-form ``(ω, ω̇)`` (its ``_segment_rates``) against the default, two
+    nested forward passes through its curve: the values, and their forward (along a
+    random direction) and reverse (a gradient) derivatives in all of the spline's arrays
+    (keys, times, coefficients), float64, for random keys, the identity and steps of
+    π − 1e-6 and of π (finite there, under debug_nans; at exactly π the derivative is a
+    one-sided choice, so only finite). Each spline is built once, outside the derivatives;
+    the tangents of its quaternion arrays keep them unit (the closed forms use that the
+    keys are unit, which the constructors ensure)."""
+    times = jnp.arange(K, dtype=jnp.float64)
+    ts = jnp.asarray(sample_times(np.arange(K, dtype=float)))
+    c = jnp.asarray(np.random.default_rng(3).normal(size=(2, K, 3)))
+
+    @eqx.filter_jit
+    def both(arrays, rest, tangent):
+        def rates(a, closed):
+            s = eqx.combine(a, rest)
+            fn = s._segment_rates if closed else functools.partial(AbstractSpline._segment_rates, s)
+            return jnp.stack(fn(s.segment_index(ts), ts)[1:])
+
+        out = []
+        for closed in (True, False):
+            f = functools.partial(rates, closed=closed)
+            value, tangent_out = jax.jvp(f, (arrays,), (tangent,))
+            grad = jax.grad(lambda a, f=f: jnp.sum(f(a) * c))(arrays)
+            # the gradients' components along the tangents (as the JVP's directions)
+            out.append((value, tangent_out,
+                        *(_project(g, x) for g, x in zip(jax.tree.leaves(grad),
+                                                         jax.tree.leaves(arrays), strict=True))))
+        return out
+
+    rng = np.random.default_rng(4)
+    for case, keys in [("random", track(2)[1]), ("identity", special_keys("identity")),
+                       ("near_pi", special_keys("near_pi")), ("at_pi", special_keys("at_pi"))]:
+        arrays, rest = eqx.partition(BUILD[cls](times, jnp.asarray(keys, jnp.float64)),
+                                     eqx.is_inexact_array)
+        tangent = jax.tree.map(lambda x: _tangent(x, rng), arrays)
+        closed, nested = both(arrays, rest, tangent)
+        for i, (x, y) in enumerate(zip(closed, nested, strict=True)):
+            assert np.all(np.isfinite(np.asarray(x))), (case, i)
+            if case != "at_pi":
+                bound = 1e-9 * (1.0 + float(jnp.max(jnp.abs(y))))
+                assert float(jnp.max(jnp.abs(x - y))) < bound, (case, i)
 
 
 @pytest.mark.parametrize("cls", [CatmullRom], ids=lambda c: c.__name__)
