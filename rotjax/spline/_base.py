@@ -14,9 +14,9 @@ Angular velocity is ``ω_b = 2 vec(q* ⊗ q̇)`` (body) or ``2 vec(q̇ ⊗ q*)``
 ``q̇`` from ``jax.jvp`` of the segment formula in ``t`` (docs/conventions.md); the angular
 acceleration is the ``t``-derivative of the same vector, by a nested ``jax.jvp``. Every
 output depends only on its own ``t``, so one ``jvp`` with a tangent of ones gives the
-derivative at all ``T`` times at once; the values equal :mod:`rotjax.measure`'s. A class
-with a closed form overrides :meth:`AbstractSpline._segment_rates`
-(:class:`~rotjax.spline.CumulativeBSpline`).
+derivative at all ``T`` times at once; the values equal :mod:`rotjax.measure`'s. Every
+class of :mod:`rotjax.spline` overrides this default with a closed form
+(:meth:`AbstractSpline._segment_rates`), a smaller program to compile and differentiate.
 """
 
 from __future__ import annotations

@@ -5,10 +5,11 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from rotjax._arrays import Array, ArrayLike
-from rotjax._lie import _exp, _log
+from rotjax._arrays import Array, ArrayLike, cross3
+from rotjax._kinematics import exp_rates, right_jacobian_apply
+from rotjax._lie import _coefficients, _curvature, _exp, _log, _slopes
 from rotjax._neighbors import _unflip
-from rotjax._quat import _conj, _mul
+from rotjax._quat import _conj, _mul, _rotate
 from rotjax.spline._base import AbstractSpline, check_knots
 
 __all__ = ["Squad"]
@@ -71,6 +72,40 @@ class Squad(AbstractSpline):
         b = _mul(s, e[..., 1, :])
         w = 2.0 * u * (1.0 - u)
         return _mul(a, _exp(_scale(_log(_mul(_conj(a), b)), w)))
+
+    def _segment_rates(self, idx: Array, t: Array) -> tuple[Array, Array, Array]:
+        """Closed form, a derivation. With ``u̇ = 1/h_i``, ``a = q_i ⊗ exp(u L_i)`` and
+        ``b = s_i ⊗ exp(u M_i)`` (``M_i = log(s_i* ⊗ s_{i+1})``) turn at the constant body
+        rates ``ω_a = L_i u̇`` and ``ω_b = M_i u̇``; ``d = a* ⊗ b`` at ``ω_d = ω_b − R(d)ᵀ
+        ω_a``, whose derivative (``d/dt R(d)ᵀ = −[ω_d]× R(d)ᵀ``) is ``ω̇_d = ω_d × ω_b``. For
+        ``ℓ = log d``, ``ω_d = J_r(ℓ) ℓ̇`` gives ``ℓ̇ = J_r(ℓ)⁻¹ ω_d`` and ``ℓ̈ = J_r(ℓ)⁻¹
+        (ω̇_d − (∂J_r(ℓ)[ℓ̇]) ℓ̇)``. The curve is ``a ⊗ c``, ``c = exp(r)``, ``r = g ℓ``,
+        ``g = 2u(1 − u)``, so ``ṙ = ġ ℓ + g ℓ̇``, ``r̈ = g̈ ℓ + 2 ġ ℓ̇ + g ℓ̈``, ``(ω_c,
+        ω̇_c)`` by :func:`rotjax._kinematics.exp_rates`, and ``ω = R(c)ᵀ ω_a + ω_c``,
+        ``ω̇ = ω̇_c − ω_c × R(c)ᵀ ω_a``. Valid where ``log d`` is continuous (``d`` away
+        from a half turn)."""
+        u, rate = self._local(idx, t), self._local_rate(idx)
+        q = jnp.take(self.keys, idx, axis=-2)
+        s = jnp.take(self.inner, idx, axis=-2)
+        arcs = jnp.stack([jnp.take(self.arcs, idx, axis=-2),
+                          jnp.take(self.inner_arcs, idx, axis=-2)], axis=-2)  # (..., T, 2, 3)
+        e = _exp(arcs * u[:, None, None])
+        a = _mul(q, e[..., 0, :])
+        d = _mul(_conj(a), _mul(s, e[..., 1, :]))
+        wa, wb = arcs[..., 0, :] * rate[:, None], arcs[..., 1, :] * rate[:, None]
+        wd = wb - _rotate(_conj(d), wa)
+        ell = _log(d)
+        inv = _coefficients(ell, True)
+        ld = right_jacobian_apply(ell, wd, coefficients=inv)
+        ldd = right_jacobian_apply(ell, cross3(wd, wb) - _curvature(ell, ld, _slopes(ell)),
+                                   coefficients=inv)
+        g, gd, gdd = 2.0 * u * (1.0 - u), (2.0 - 4.0 * u) * rate, -4.0 * rate * rate
+        g, gd, gdd = g[:, None], gd[:, None], gdd[:, None]
+        r = g * ell
+        wc, ac = exp_rates(r, gd * ell + g * ld, gdd * ell + 2.0 * gd * ld + g * ldd)
+        c = _exp(r)
+        back = _rotate(_conj(c), wa)
+        return _mul(a, c), back + wc, ac - cross3(wc, back)
 
 
 @jax.jit
