@@ -58,10 +58,10 @@ SCRIPT = textwrap.dedent(
     for cls in sp.SPLINES:
         s = cls(times, shard(keys))
         plain = cls(times, keys)
-        # the unsharded values in one compiled program (four eager ones took longer)
+        # the unsharded values in one compiled program (four eager ones took longer), of
+        # the spline built eagerly (building it inside the jit compiled its build twice)
         want_ts, want_w, want_at = jax.jit(
-            lambda k, cls=cls: (lambda p: (p(ts), p.angular_velocity(t16), p.at(t16)))(
-                cls(times, k)))(keys)
+            lambda p: (p(ts), p.angular_velocity(t16), p.at(t16)))(plain)
         del compiled[:]
         out = s(ts)
         assert float(jnp.max(jnp.abs(out - want_ts))) < 1e-14, cls.__name__
