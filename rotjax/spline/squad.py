@@ -59,8 +59,9 @@ class Squad(AbstractSpline):
         self.times = times
         self.keys, self.inner, self.arcs, self.inner_arcs = _fit(times, keys)
 
-    def _segment(self, idx: Array, t: Array) -> Array:
-        u = self._local(idx, t)
+    def _outer(self, idx: Array, u: Array) -> tuple[Array, Array, Array]:
+        """``(a, d, arcs)``: the outer slerp ``a = q_i ⊗ exp(u L_i)``, ``d = a* ⊗ b`` with
+        ``b = s_i ⊗ exp(u M_i)``, and ``arcs (..., T, 2, 3)`` the ``L_i`` and ``M_i``."""
         q = jnp.take(self.keys, idx, axis=-2)
         s = jnp.take(self.inner, idx, axis=-2)
         # The two outer slerps' exponentials in one call (as CumulativeBSpline's three):
@@ -69,9 +70,13 @@ class Squad(AbstractSpline):
                           jnp.take(self.inner_arcs, idx, axis=-2)], axis=-2)  # (..., T, 2, 3)
         e = _exp(arcs * u[:, None, None])
         a = _mul(q, e[..., 0, :])
-        b = _mul(s, e[..., 1, :])
+        return a, _mul(_conj(a), _mul(s, e[..., 1, :])), arcs
+
+    def _segment(self, idx: Array, t: Array) -> Array:
+        u = self._local(idx, t)
+        a, d, _ = self._outer(idx, u)
         w = 2.0 * u * (1.0 - u)
-        return _mul(a, _exp(_scale(_log(_mul(_conj(a), b)), w)))
+        return _mul(a, _exp(_scale(_log(d), w)))
 
     def _segment_rates(self, idx: Array, t: Array) -> tuple[Array, Array, Array]:
         """Closed form, a derivation. With ``u̇ = 1/h_i``, ``a = q_i ⊗ exp(u L_i)`` and
@@ -85,13 +90,7 @@ class Squad(AbstractSpline):
         ``ω̇ = ω̇_c − ω_c × R(c)ᵀ ω_a``. Valid where ``log d`` is continuous (``d`` away
         from a half turn)."""
         u, rate = self._local(idx, t), self._local_rate(idx)
-        q = jnp.take(self.keys, idx, axis=-2)
-        s = jnp.take(self.inner, idx, axis=-2)
-        arcs = jnp.stack([jnp.take(self.arcs, idx, axis=-2),
-                          jnp.take(self.inner_arcs, idx, axis=-2)], axis=-2)  # (..., T, 2, 3)
-        e = _exp(arcs * u[:, None, None])
-        a = _mul(q, e[..., 0, :])
-        d = _mul(_conj(a), _mul(s, e[..., 1, :]))
+        a, d, arcs = self._outer(idx, u)
         wa, wb = arcs[..., 0, :] * rate[:, None], arcs[..., 1, :] * rate[:, None]
         wd = wb - _rotate(_conj(d), wa)
         ell = _log(d)
