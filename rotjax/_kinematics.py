@@ -12,7 +12,7 @@ own time only (a spline). ``ω̇_s = R ω̇_b`` since
 for the two curve shapes most splines are made of, ``p(t)/|p(t)|`` and ``q₀ ⊗ exp(r(t))``,
 given the derivatives of ``p`` or ``r`` (each spline class composes them in its
 ``_segment_rates``): the same values as the nested forward passes, in
-a program a third to a half of their size (which every further derivative, such as
+a program 0.3 to 0.8 of their size (which every further derivative, such as
 :func:`rotjax.fit.fit_spline`'s linearization of its gyro and smoothing terms,
 differentiates again).
 """
@@ -24,8 +24,8 @@ from collections.abc import Callable
 import jax
 import jax.numpy as jnp
 
-from rotjax._arrays import Array, cross3, split3
-from rotjax._lie import _coefficients, _curvature, _slopes
+from rotjax._arrays import Array
+from rotjax._lie import _coefficients, _curvature, _right_jacobian_apply, _slopes
 from rotjax._quat import _conj, _dot, _mul
 
 FRAMES = ("body", "space")
@@ -78,24 +78,10 @@ def normalized_rates(p: Array, pd: Array, pdd: Array) -> tuple[Array, Array]:
     return omega, 2.0 * _mul(pc, pdd)[..., 1:] * inv - omega * (2.0 * _dot(p, pd)[..., None] * inv)
 
 
-def right_jacobian_apply(r: Array, v: Array, inverse: bool = False,
-                         coefficients: tuple[Array, Array, Array] | None = None) -> Array:
-    """``J_r(r) v`` (or ``J_r(r)⁻¹ v``) for ``(..., 3)`` vectors, component-wise: ``v − a r ×
-    v + b ((r·v) r − θ² v)``, ``θ² = |r|²``, with ``J_r = I − a K + b K²`` (``K = hat(r)``,
-    ``K² = r rᵀ − θ² I``) and ``(a, b, θ²)`` of :func:`rotjax._lie._coefficients` (passed
-    in as ``coefficients`` when already computed)."""
-    a, b, t2 = _coefficients(r, inverse) if coefficients is None else coefficients
-    x, y, z = split3(r)
-    vx, vy, vz = split3(v)
-    rv = x * vx + y * vy + z * vz
-    return v - a[..., None] * cross3(r, v) + b[..., None] * (rv[..., None] * r
-                                                            - t2[..., None] * v)
-
-
 def exp_rates(r: Array, rd: Array, rdd: Array) -> tuple[Array, Array]:
     """Body ``(ω, ω̇)`` of ``q = q₀ ⊗ exp(r)`` (``q₀`` constant) from ``r, ṙ, r̈ (..., 3)``:
-    ``ω = J_r(r) ṙ`` (:func:`right_jacobian_apply`) and ``ω̇ = J_r(r) r̈ + (∂J_r(r)[ṙ]) ṙ``
-    (:func:`rotjax._lie._curvature`)."""
+    ``ω = J_r(r) ṙ`` (:func:`rotjax._lie._right_jacobian_apply`) and
+    ``ω̇ = J_r(r) r̈ + (∂J_r(r)[ṙ]) ṙ`` (:func:`rotjax._lie._curvature`)."""
     c = _coefficients(r, False)
-    return (right_jacobian_apply(r, rd, coefficients=c),
-            right_jacobian_apply(r, rdd, coefficients=c) + _curvature(r, rd, _slopes(r)))
+    return (_right_jacobian_apply(r, rd, coefficients=c),
+            _right_jacobian_apply(r, rdd, coefficients=c) + _curvature(r, rd, _slopes(r)))

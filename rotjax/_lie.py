@@ -281,3 +281,17 @@ def _curvature(delta: Array, v: Array, slopes_: tuple[Array, Array, Array]) -> A
     ca, cb = -2.0 * rv * da, 2.0 * rv * db
     return (ca[..., None] * cross3(delta, v) + (cb * rv + b * vv)[..., None] * delta
             - (cb * t2 + b * rv)[..., None] * v)
+
+
+def _right_jacobian_apply(r: Array, v: Array, inverse: bool = False,
+                          coefficients: tuple[Array, Array, Array] | None = None) -> Array:
+    """``J_r(r) v`` (or ``J_r(r)⁻¹ v``) for ``(..., 3)`` vectors, component-wise: ``v − a r ×
+    v + b ((r·v) r − θ² v)``, ``θ² = |r|²``, with ``J_r = I − a K + b K²`` (``K = hat(r)``,
+    ``K² = r rᵀ − θ² I``) and ``(a, b, θ²)`` of :func:`_coefficients` (passed
+    in as ``coefficients`` when already computed)."""
+    a, b, t2 = _coefficients(r, inverse) if coefficients is None else coefficients
+    x, y, z = split3(r)
+    vx, vy, vz = split3(v)
+    rv = x * vx + y * vy + z * vz
+    return v - a[..., None] * cross3(r, v) + b[..., None] * (rv[..., None] * r
+                                                            - t2[..., None] * v)

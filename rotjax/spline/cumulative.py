@@ -149,8 +149,8 @@ class CumulativeBSpline(AbstractSpline):
         R(e_c)ᵀ`` and ``ω_c × ω_c = 0``, is ``Ω̇_c = R(e_c)ᵀ Ω̇_{c−1} + B̃'_c Ω_c × ω_c +
         B̃''_c ω_c``; ``Ω_2`` and ``Ω̇_2`` are the curve's. ``'`` is ``d/dt = (1/h) d/du``
         on a span of length ``h``. The same values as the default nested forward passes
-        (to rounding), in a program about a third of their size (what the fit's gyro and
-        smoothing terms differentiate once more)."""
+        (to rounding), in a program half their size (what the fit's gyro and smoothing
+        terms differentiate once more)."""
         q, _, w, e = self._chain(idx, t)
         _, d1, d2 = horner_rates(self.basis[idx], self._local(idx, t), self._local_rate(idx))
         omega = d1[:, 0, None] * w[..., 0, :]

@@ -6,8 +6,8 @@ import jax
 import jax.numpy as jnp
 
 from rotjax._arrays import Array, ArrayLike, cross3
-from rotjax._kinematics import exp_rates, right_jacobian_apply
-from rotjax._lie import _coefficients, _curvature, _exp, _log, _slopes
+from rotjax._kinematics import exp_rates
+from rotjax._lie import _coefficients, _curvature, _exp, _log, _right_jacobian_apply, _slopes
 from rotjax._neighbors import _unflip
 from rotjax._quat import _conj, _mul, _rotate
 from rotjax.spline._base import AbstractSpline, check_knots
@@ -95,9 +95,9 @@ class Squad(AbstractSpline):
         wd = wb - _rotate(_conj(d), wa)
         ell = _log(d)
         inv = _coefficients(ell, True)
-        ld = right_jacobian_apply(ell, wd, coefficients=inv)
-        ldd = right_jacobian_apply(ell, cross3(wd, wb) - _curvature(ell, ld, _slopes(ell)),
-                                   coefficients=inv)
+        ld = _right_jacobian_apply(ell, wd, coefficients=inv)
+        ldd = _right_jacobian_apply(ell, cross3(wd, wb) - _curvature(ell, ld, _slopes(ell)),
+                                    coefficients=inv)
         g, gd, gdd = 2.0 * u * (1.0 - u), (2.0 - 4.0 * u) * rate, -4.0 * rate * rate
         g, gd, gdd = g[:, None], gd[:, None], gdd[:, None]
         r = g * ell
