@@ -101,15 +101,23 @@ def rotjax_quaternion(clips: Clips, cls) -> Callable:
     splines = [cls(jnp.asarray(t), jnp.asarray(k)) for t, k in zip(clips.times, clips.keys,
                                                                   strict=True)]
     parents, offsets = clips.parents, jnp.asarray(clips.offsets)
+    # The splines go in as their flat list of arrays, rebuilt inside the trace: jit's
+    # dispatch flattens a list of arrays in C++, where a list of spline modules (pytrees
+    # with Python flatten rules) cost Python work on every call.
+    leaves, treedef = jax.tree.flatten(splines)
 
     @jax.jit
-    def frame(splines, t, phase, weight, root):
+    def frame(leaves, t, phase, weight, root):
+        splines = jax.tree.unflatten(treedef, leaves)
         qs = [s(jnp.mod(t + phase, d)) for s, d in zip(splines, clips.durations, strict=True)]
         q = jnp.swapaxes(rj.nlerp(qs[0], qs[1], weight), 0, 1)  # (C, B, 4)
+        # the blended rotations materialized once: otherwise XLA fuses the blend (and the
+        # transpose) into forward kinematics' consumers of each joint's slice
+        q = jax.lax.optimization_barrier(q)
         wq, wp = skeleton.forward_kinematics(parents, offsets, q, root)
         return _rigid_rows(wq, wp)  # [R | p] (C, B, 3, 4)
 
-    return lambda *a: frame(splines, *a)
+    return lambda *a: frame(leaves, *a)
 
 
 def rotjax_alexa(clips: Clips) -> Callable:

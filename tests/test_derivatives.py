@@ -85,10 +85,13 @@ def _smooth_inputs(kind: str) -> np.ndarray:
 def test_derivatives_match_finite_differences(name, x64):
     kind, fn = FUNCTIONS[name]
     x = jnp.asarray(_smooth_inputs(kind))
-    jac = jax.vmap(jax.jacfwd(fn))(x)
+    # Compiled once each: run eagerly, every primitive of fn and of its Jacobian compiled
+    # on its own (op by op), which cost more than compiling the two programs.
+    jac = jax.jit(jax.vmap(jax.jacfwd(fn)))(x)
     h = 1e-6
     eye = np.eye(x.shape[-1])
-    cols = [(jax.vmap(fn)(x + h * e) - jax.vmap(fn)(x - h * e)) / (2 * h) for e in eye]
+    f = jax.jit(jax.vmap(fn))
+    cols = [(f(x + h * e) - f(x - h * e)) / (2 * h) for e in eye]
     fd = jnp.stack(cols, axis=-1)
     np.testing.assert_allclose(jac, fd, atol=2e-7, rtol=1e-6)
 
