@@ -93,6 +93,34 @@ def _normalize_jvp(primals, tangents):
     return u, ((dq - u * _dot(u, dq)[..., None]) * inv[..., None]).astype(u.dtype)
 
 
+@jax.custom_jvp
+def _normalize_bounded(q: Array) -> Array:
+    """``q/|q|`` for ``q`` whose norm is known to be of order one (a spline's cubic
+    through unit keys), without :func:`_normalize`'s rescaling of extreme magnitudes;
+    ``q = 0`` gives the identity. Written as one scale ``q · |q|⁻¹`` of the whole
+    ``(..., 4)`` row rather than four stacked components: with ``q`` materialized, XLA:CPU
+    fuses the norm and the scale into one pass, where the stacked form with the
+    rescaling's test took four (31 tracks sampled at 50 to 10⁵ times, float32: 1.1–1.9×
+    faster, the same values to the bit; README, "The crowd benchmark")."""
+    w, x, y, z = split4(q)
+    n2 = w * w + x * x + y * y + z * z
+    zero = n2 == 0
+    inv = jax.lax.rsqrt(jnp.where(zero, 1.0, n2).astype(q.dtype))
+    identity = jnp.asarray([1.0, 0.0, 0.0, 0.0], q.dtype)
+    return jnp.where(zero[..., None], identity, q * inv[..., None])
+
+
+@_normalize_bounded.defjvp
+def _normalize_bounded_jvp(primals, tangents):
+    """:func:`_normalize_jvp`'s projection ``(dq − u (u·dq))/|q|``, without the rescaling."""
+    (q,), (dq,) = primals, tangents
+    u = _normalize_bounded(q)
+    n2 = _norm2(q)
+    zero = n2 == 0
+    inv = jnp.where(zero, 0.0, jax.lax.rsqrt(jnp.where(zero, 1.0, n2)))
+    return u, ((dq - u * _dot(u, dq)[..., None]) * inv[..., None]).astype(u.dtype)
+
+
 def _hemisphere_sign(q: Array) -> Array:
     """+1 or −1 (dtype of ``q``): the sign that puts ``q`` into the canonical hemisphere,
     ``w > 0``, or for ``w = 0`` the first non-zero of ``x, y, z`` positive (scipy's rule)."""

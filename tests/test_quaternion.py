@@ -302,3 +302,24 @@ def test_normalize_derivative_matches_autodiff_of_its_forward(dtype):
     scale = jnp.maximum(jnp.max(jnp.abs(want), axis=-1, keepdims=True), 1.0)
     assert float(jnp.max(jnp.abs(got - want) / scale)) < 10 * TOL[jnp.dtype(dtype).name]
 
+
+
+def test_bounded_normalize_matches_normalize_at_ordinary_scales(dtype, debug_nans):
+    """rotjax._quat._normalize_bounded (splines' cubics, no rescaling): the values of
+    _normalize on quaternions of norm 0.3 to 3, the identity at q = 0, and its closed-form
+    derivative against autodiff through its forward, finite at q = 0."""
+    from rotjax._quat import _normalize, _normalize_bounded
+
+    q = quats(seed=6, n=40)
+    q = q * np.random.default_rng(7).uniform(0.3, 3.0, (len(q), 1))
+    q = jnp.asarray(np.concatenate([q, np.zeros((1, 4))]), dtype)
+    dq = jnp.asarray(np.random.default_rng(8).normal(size=q.shape), dtype)
+    got = _normalize_bounded(q)
+    assert float(jnp.max(jnp.abs(got - _normalize(q)))) <= 2 * float(jnp.finfo(dtype).eps)
+    assert np.array_equal(np.asarray(got[-1]), [1.0, 0.0, 0.0, 0.0])
+    tangent = jax.jvp(_normalize_bounded, (q,), (dq,))[1]
+    assert bool(jnp.all(jnp.isfinite(tangent))) and np.all(np.asarray(tangent[-1]) == 0)
+    want = jax.jvp(_normalize_bounded.fun, (q[:-1],), (dq[:-1],))[1]
+    assert float(jnp.max(jnp.abs(tangent[:-1] - want))) < 10 * TOL[jnp.dtype(dtype).name]
+    grad = jax.grad(lambda x: jnp.sum(_normalize_bounded(x)[..., 1]))(q)
+    assert bool(jnp.all(jnp.isfinite(grad)))

@@ -47,7 +47,7 @@ from rotjax._arrays import (
 )
 from rotjax._kinematics import _check_frame, normalized_rates, rates
 from rotjax._neighbors import _unflip
-from rotjax._quat import _normalize, _rotate
+from rotjax._quat import _normalize, _normalize_bounded, _rotate
 from rotjax._sharding import axis_names, batch_spec, map_tracks
 from rotjax.spline._cubic import hermite
 
@@ -478,6 +478,14 @@ def horner_rates(c: Array, u: Array, rate: Array) -> tuple[Array, Array, Array]:
     return horner(c, u), d1 * rate, d2 * (rate * rate)
 
 
+def normalize_cubic(p: Array) -> Array:
+    """``p/|p|`` of a cubic through unit keys ``p (..., T, 4)``, its norm of order one
+    (:func:`rotjax._quat._normalize_bounded`), ``p`` materialized first (an optimization
+    barrier): fused into the normalization, the gathers and the Horner steps were
+    computed once per component."""
+    return _normalize_bounded(jax.lax.optimization_barrier(p))
+
+
 def horner(c: Array, u: Array) -> Array:
     """``Σ_k c[..., k, :] u^k`` for gathered coefficients ``(..., T, n, c)`` and ``u (T,)``."""
     u = u[:, None]
@@ -509,13 +517,13 @@ class AbstractQuaternionCubic(AbstractSpline):
         """Knot tangents ``(..., K, 4)`` (``dq/dt``) of the unflipped keys."""
 
     def _segment(self, idx: Array, t: Array) -> Array:
-        return _normalize(horner(gather(self.coeffs, idx), self._local(idx, t)))
+        return normalize_cubic(horner(gather(self.coeffs, idx), self._local(idx, t)))
 
     def _segment_rates(self, idx: Array, t: Array) -> tuple[Array, Array, Array]:
         """Closed form (:func:`rotjax._kinematics.normalized_rates` of the cubic)."""
         p, pd, pdd = horner_rates(gather(self.coeffs, idx), self._local(idx, t),
                                   self._local_rate(idx))
-        return (_normalize(p), *normalized_rates(p, pd, pdd))
+        return (normalize_cubic(p), *normalized_rates(p, pd, pdd))
 
 
 @functools.partial(jax.jit, static_argnums=2)

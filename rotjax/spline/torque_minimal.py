@@ -49,7 +49,7 @@ from rotjax._banded import BlockBanded, SymmetricImplicitAdjoint
 from rotjax._compile import solver_jit
 from rotjax._lie import _exp, _log
 from rotjax._neighbors import _unflip
-from rotjax._quat import _conj, _mul, _normalize
+from rotjax._quat import _conj, _mul
 from rotjax._sharding import map_tracks
 from rotjax.spline._base import (
     AbstractSpline,
@@ -59,6 +59,7 @@ from rotjax.spline._base import (
     fallback_where_failed,
     gather,
     horner,
+    normalize_cubic,
 )
 from rotjax.spline._cubic import hermite, slopes
 from rotjax.spline.quaternion_cubic import QuaternionCubic
@@ -132,7 +133,7 @@ class TorqueMinimalSpline(AbstractSpline):
         return self.sample_times
 
     def _segment(self, idx: Array, t: Array) -> Array:
-        return _normalize(horner(gather(self.coeffs, idx), self._local(idx, t)))
+        return normalize_cubic(horner(gather(self.coeffs, idx), self._local(idx, t)))
 
 
 def _dense_cubic(st: Array, samples: Array, boundary: str, ends: Array) -> Array:
