@@ -46,8 +46,9 @@ from rotjax._arrays import (
     promote,
 )
 from rotjax._kinematics import _check_frame, normalized_rates, rates
+from rotjax._lie import _exp
 from rotjax._neighbors import _unflip
-from rotjax._quat import _normalize, _normalize_bounded, _rotate
+from rotjax._quat import _mul, _normalize, _normalize_bounded, _rotate
 from rotjax._sharding import axis_names, batch_spec, map_tracks
 from rotjax.spline._cubic import hermite
 
@@ -476,6 +477,15 @@ def horner_rates(c: Array, u: Array, rate: Array) -> tuple[Array, Array, Array]:
     d2 = horner(c[..., 2:, :] * jnp.asarray((k[:-1] * k[1:])[:, None], c.dtype), u)
     rate = rate[:, None]
     return horner(c, u), d1 * rate, d2 * (rate * rate)
+
+
+def keyed_exp(key: Array, r: Array) -> Array:
+    """``key ⊗ exp(r)`` for keys and rotation vectors at the sample times, ``exp(r)``
+    materialized first (an optimization barrier): fused into the product, whose four
+    components each read all four of ``exp(r)``, its sine and cosine were computed per
+    component (``C2Spline``, 300 tracks × 100 keys at 1 000 times, float32, alternated in
+    one process: 8.0–18.3 ms a call without the barrier, 4.5–9.1 ms with it)."""
+    return _mul(key, jax.lax.optimization_barrier(_exp(r)))
 
 
 def normalize_cubic(p: Array) -> Array:

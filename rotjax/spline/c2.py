@@ -17,7 +17,7 @@ from rotjax._arrays import Array, ArrayLike, is_concrete
 from rotjax._banded import BlockBanded
 from rotjax._compile import solver_jit
 from rotjax._kinematics import exp_rates
-from rotjax._lie import _curvature, _exp, _jacobian, _log, _slopes
+from rotjax._lie import _curvature, _jacobian, _log, _slopes
 from rotjax._neighbors import _unflip
 from rotjax._quat import _conj, _distance, _mul
 from rotjax._sharding import map_tracks
@@ -30,6 +30,7 @@ from rotjax.spline._base import (
     gather,
     horner,
     horner_rates,
+    keyed_exp,
     promote_normalize,
 )
 from rotjax.spline._cubic import slopes
@@ -522,11 +523,11 @@ class C2Spline(AbstractSpline):
     def _segment(self, idx: Array, t: Array) -> Array:
         u = self._local(idx, t)
         r = horner(gather(self.coeffs, idx), u)
-        return _mul(jnp.take(self.keys, idx, axis=-2), _exp(r))
+        return keyed_exp(jnp.take(self.keys, idx, axis=-2), r)
 
     def _segment_rates(self, idx: Array, t: Array) -> tuple[Array, Array, Array]:
         """Closed form (:func:`rotjax._kinematics.exp_rates` of the cubic ``r``; the key
         in front does not change body rates)."""
         r, rd, rdd = horner_rates(gather(self.coeffs, idx), self._local(idx, t),
                                   self._local_rate(idx))
-        return (_mul(jnp.take(self.keys, idx, axis=-2), _exp(r)), *exp_rates(r, rd, rdd))
+        return (keyed_exp(jnp.take(self.keys, idx, axis=-2), r), *exp_rates(r, rd, rdd))

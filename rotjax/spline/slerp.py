@@ -6,10 +6,10 @@ import jax
 import jax.numpy as jnp
 
 from rotjax._arrays import Array, ArrayLike
-from rotjax._lie import _exp, _log
+from rotjax._lie import _log
 from rotjax._neighbors import _unflip
 from rotjax._quat import _conj, _mul
-from rotjax.spline._base import AbstractSpline, check_knots
+from rotjax.spline._base import AbstractSpline, check_knots, keyed_exp
 
 __all__ = ["Slerp"]
 
@@ -52,7 +52,7 @@ class Slerp(AbstractSpline):
     def _segment(self, idx: Array, t: Array) -> Array:
         u = self._local(idx, t)
         q = jnp.take(self.keys, idx, axis=-2)
-        return _mul(q, _exp(jnp.take(self.arcs, idx, axis=-2) * u[:, None]))
+        return keyed_exp(q, jnp.take(self.arcs, idx, axis=-2) * u[:, None])
 
     def _segment_rates(self, idx: Array, t: Array) -> tuple[Array, Array, Array]:
         """Closed form: ``ω_b = L_i/h_i`` on the segment, ``ω̇_b = 0``."""
