@@ -87,10 +87,15 @@ def _normalize_jvp(primals, tangents):
     u = _normalize(q)
     qt, h = _tame_scaled(q)
     dq = (dq * h) * h
-    n2 = _norm2(qt)
+    return u, _sphere_tangent(u, dq, _norm2(qt))
+
+
+def _sphere_tangent(u: Array, dq: Array, n2: Array) -> Array:
+    """``(dq − u (u·dq))/|q|`` with ``n2 = |q|²``: the derivative of ``u = q/|q|`` along
+    ``dq``, 0 where ``q = 0``."""
     zero = n2 == 0
     inv = jnp.where(zero, 0.0, jax.lax.rsqrt(jnp.where(zero, 1.0, n2)))
-    return u, ((dq - u * _dot(u, dq)[..., None]) * inv[..., None]).astype(u.dtype)
+    return ((dq - u * _dot(u, dq)[..., None]) * inv[..., None]).astype(u.dtype)
 
 
 @jax.custom_jvp
@@ -102,8 +107,7 @@ def _normalize_bounded(q: Array) -> Array:
     fuses the norm and the scale into one pass, where the stacked form with the
     rescaling's test took four (31 tracks sampled at 50 to 10⁵ times, float32: 1.1–1.9×
     faster, the same values to the bit; README, "The crowd benchmark")."""
-    w, x, y, z = split4(q)
-    n2 = w * w + x * x + y * y + z * z
+    n2 = _norm2(q)
     zero = n2 == 0
     inv = jax.lax.rsqrt(jnp.where(zero, 1.0, n2).astype(q.dtype))
     identity = jnp.asarray([1.0, 0.0, 0.0, 0.0], q.dtype)
@@ -112,13 +116,10 @@ def _normalize_bounded(q: Array) -> Array:
 
 @_normalize_bounded.defjvp
 def _normalize_bounded_jvp(primals, tangents):
-    """:func:`_normalize_jvp`'s projection ``(dq − u (u·dq))/|q|``, without the rescaling."""
+    """:func:`_sphere_tangent`, as :func:`_normalize_jvp` without the rescaling."""
     (q,), (dq,) = primals, tangents
     u = _normalize_bounded(q)
-    n2 = _norm2(q)
-    zero = n2 == 0
-    inv = jnp.where(zero, 0.0, jax.lax.rsqrt(jnp.where(zero, 1.0, n2)))
-    return u, ((dq - u * _dot(u, dq)[..., None]) * inv[..., None]).astype(u.dtype)
+    return u, _sphere_tangent(u, dq, _norm2(q))
 
 
 def _hemisphere_sign(q: Array) -> Array:
