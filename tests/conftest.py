@@ -1,16 +1,11 @@
 """Shared fixtures: the dtype under test, with x64 switched on only inside float64 tests;
 two test workers (pytest-xdist, one test file per worker, the heaviest files first) when
-xdist is installed and no ``-n`` was given; one JAX persistent compilation cache per run,
-shared by the workers; XLA:CPU's faster-compiling emitters and LLVM at -O0
+xdist is installed and no ``-n`` was given; XLA:CPU's faster-compiling emitters and LLVM at -O0
 (:func:`rotjax.fast_cpu_compile`; the suite is bound by compiles, at small sizes) unless
 ``ROTJAX_XLA_DEFAULTS=1`` or ``XLA_FLAGS`` chooses them.
 """
 
 from __future__ import annotations
-
-import os
-import shutil
-import tempfile
 
 import jax
 import jax.numpy as jnp
@@ -23,8 +18,9 @@ if wanted():
     # Before any computation starts the backend; the xdist workers inherit XLA_FLAGS.
     fast_cpu_compile(optimize_kernels=False)
 
-_CACHE_ENV = "ROTJAX_TEST_COMPILATION_CACHE"
-_OWN_CACHE = pytest.StashKey[str]()
+# No persistent compilation cache: in a whole run (two workers) it was hit 24 times and
+# saved under a second, while writing its 495 entries, keying and looking up 5 477
+# compiles took 35 s (timed in jax's compilation_cache functions, one local run).
 
 
 @pytest.hookimpl(tryfirst=True)
@@ -42,59 +38,46 @@ def pytest_configure(config: pytest.Config) -> None:
             # of tests, which sent test_sharding.py (2 tests, 76 s) and test_fit.py (245 s)
             # late in the run
             config.option.loadscopereorder = False
-    if not worker and _CACHE_ENV not in os.environ:
-        # Set before the workers start, so that they inherit it: identical computations
-        # compiled by both workers, or by several tests, are compiled once per run.
-        os.environ[_CACHE_ENV] = tempfile.mkdtemp(prefix="rotjax-test-jax-cache-")
-        config.stash[_OWN_CACHE] = os.environ[_CACHE_ENV]
-    jax.config.update("jax_compilation_cache_dir", os.environ[_CACHE_ENV])
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.1)
-    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 
-def pytest_unconfigure(config: pytest.Config) -> None:
-    own = config.stash.get(_OWN_CACHE, None)
-    if own is not None:  # this run's cache (about 50 MB): removed with the run
-        shutil.rmtree(own, ignore_errors=True)
-        os.environ.pop(_CACHE_ENV, None)
-
-
-# Every file, the heaviest first (their --durations sums on this machine, one local run
-# at 7bd4f0e; test_affine.py has lost about 40 s since): xdist's loadfile hands whole files
-# to the workers in this order (its own reordering, by the number of tests in a file, is
-# switched off in pytest_configure), so the last files to start are the shortest and
-# neither worker idles long at the end. A file not listed runs last.
+# Every file, the heaviest first (their --durations=0 sums, one local run at 7f8c235):
+# xdist's loadfile hands whole files to the workers in this order (its own reordering, by
+# the number of tests in a file, is switched off in pytest_configure), so the last files
+# to start are the shortest and neither worker idles long at the end. A file not listed
+# runs last.
 _HEAVY_FIRST = (
-    "test_fit.py",  # 245 s
-    "test_affine.py",  # 148 s
-    "test_spline.py",  # 94 s
-    "test_derivatives.py",  # 84 s
-    "test_spline_derivatives.py",  # 80 s
-    "test_sharding.py",  # 76 s
-    "test_fuzz.py",  # 62 s
-    "test_blend.py",  # 48 s
-    "test_torque_minimal.py",  # 48 s
-    "test_conversions.py",  # 47 s
-    "test_measure.py",  # 46 s
-    "test_interpolate.py",  # 36 s
+    "test_fit.py",  # 138 s
+    "test_affine.py",  # 137 s
+    "test_spline_derivatives.py",  # 109 s
+    "test_derivatives.py",  # 80 s
+    "test_spline.py",  # 77 s
+    "test_sharding.py",  # 64 s
+    "test_fuzz.py",  # 52 s
+    "test_blend.py",  # 49 s
+    "test_conversions.py",  # 45 s
+    "test_measure.py",  # 45 s
+    "test_interpolate.py",  # 42 s
+    "test_banded.py",  # 36 s
+    "test_torque_minimal.py",  # 35 s
     "test_audit.py",  # 31 s
-    "test_dtypes.py",  # 28 s
-    "test_banded.py",  # 22 s
-    "test_dualquat.py",  # 20 s
-    "test_cli.py",  # 20 s
-    "test_quaternion.py",  # 18 s
-    "test_wahba.py",  # 18 s
-    "test_neighborhood.py",  # 17 s
+    "test_dualquat.py",  # 28 s
+    "test_dtypes.py",  # 23 s
+    "test_cli.py",  # 23 s
+    "test_quaternion.py",  # 22 s
+    "test_neighborhood.py",  # 20 s
+    "test_lie.py",  # 15 s
     "test_examples.py",  # 13 s
-    "test_torque_minimal_gradient.py",  # 11 s
+    "test_torque_minimal_gradient.py",  # 12 s
+    "test_wahba.py",  # 11 s
     "test_losses.py",  # 6 s
-    "test_so3.py",  # 5 s
-    "test_skeleton.py",  # 5 s
-    "test_checking.py",  # 4 s
-    "test_data.py",  # 2 s
-    "test_counterexamples.py",  # 2 s
-    "test_compile.py",  # 1 s
-    "test_errors.py",  # 1 s
+    "test_so3.py",  # 4 s
+    "test_skeleton.py",  # 3 s
+    "test_checking.py",  # 2.5 s
+    "test_data.py",  # 2.3 s
+    "test_counterexamples.py",  # 1.4 s
+    "test_errors.py",  # 0.9 s
+    "test_matrix.py",  # 0.8 s
+    "test_compile.py",  # 0.7 s
 )
 
 
