@@ -10,9 +10,12 @@ from rotjax._kinematics import exp_rates
 from rotjax._lie import _coefficients, _curvature, _exp, _log, _right_jacobian_apply, _slopes
 from rotjax._neighbors import _unflip
 from rotjax._quat import _conj, _mul, _rotate
-from rotjax.spline._base import AbstractSpline, check_knots
+from rotjax.spline._base import AbstractSpline, check_knots, keyed_exp
 
 __all__ = ["Squad"]
+
+
+_barrier = jax.lax.optimization_barrier
 
 
 def _scale(v: Array, s: Array) -> Array:
@@ -65,18 +68,22 @@ class Squad(AbstractSpline):
         q = jnp.take(self.keys, idx, axis=-2)
         s = jnp.take(self.inner, idx, axis=-2)
         # The two outer slerps' exponentials in one call (as CumulativeBSpline's three):
-        # one copy of the exponential's code in the program instead of two.
+        # one copy of the exponential's code in the program instead of two. The
+        # exponentials, ``a`` and ``d`` pass optimization barriers (materialized once):
+        # fused into their consumers, each component of a product recomputed them (300
+        # tracks × 100 keys at 1 000 times, float32, alternated in one process: 55–72 ms a
+        # call without the barriers, 25–32 ms with them and :func:`keyed_exp`).
         arcs = jnp.stack([jnp.take(self.arcs, idx, axis=-2),
                           jnp.take(self.inner_arcs, idx, axis=-2)], axis=-2)  # (..., T, 2, 3)
-        e = _exp(arcs * u[:, None, None])
-        a = _mul(q, e[..., 0, :])
-        return a, _mul(_conj(a), _mul(s, e[..., 1, :])), arcs
+        e = _barrier(_exp(arcs * u[:, None, None]))
+        a = _barrier(_mul(q, e[..., 0, :]))
+        return a, _barrier(_mul(_conj(a), _mul(s, e[..., 1, :]))), arcs
 
     def _segment(self, idx: Array, t: Array) -> Array:
         u = self._local(idx, t)
         a, d, _ = self._outer(idx, u)
         w = 2.0 * u * (1.0 - u)
-        return _mul(a, _exp(_scale(_log(d), w)))
+        return keyed_exp(a, _scale(_log(d), w))
 
     def _segment_rates(self, idx: Array, t: Array) -> tuple[Array, Array, Array]:
         """Closed form, a derivation. With ``u̇ = 1/h_i``, ``a = q_i ⊗ exp(u L_i)`` and
