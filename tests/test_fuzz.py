@@ -82,14 +82,20 @@ def test_fuzz_no_nonfinite_value_or_gradient(name):
     x = _inputs(kind)
     assert x.shape[0] == N and x.dtype == jnp.float32
 
-    @jax.jit
     def value_and_vjp(x):
         out, pullback = jax.vjp(jax.vmap(fn), x)
         cot = jax.random.normal(jax.random.key(0), out.shape, out.dtype)
         (g,) = pullback(cot)
         return out, g
 
-    out, g = value_and_vjp(x)
+    # With LLVM's optimizations, for this program alone: the suite compiles at -O0
+    # (conftest), where these 10⁶-input kernels ran 40 s for the whole table against 17 s
+    # optimized, for 8 s of compiles against 15 s (a /tmp script, both in one process);
+    # this file took 23.7–31.1 s with it, 30.2–43.1 s without (`pytest -n 0`, three runs
+    # each, alternated).
+    compiled = jax.jit(value_and_vjp).lower(x).compile(
+        compiler_options={"xla_backend_optimization_level": 2})
+    out, g = compiled(x)
     for what, arr in (("value", out), ("gradient", g)):
         finite = np.isfinite(np.asarray(arr)).reshape(N, -1).all(-1)
         assert finite.all(), f"{name}: non-finite {what} at {np.asarray(x)[~finite][:5]}"
