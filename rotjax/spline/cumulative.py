@@ -132,8 +132,12 @@ class CumulativeBSpline(AbstractSpline):
         # The three increments of each sample gathered and exponentiated in one call:
         # three separate exp calls chained by products made XLA:CPU duplicate their
         # trigonometry in the derivatives (a Jacobian-transpose product 11× slower,
-        # profiled once on 1 201 samples and 103 keys: 34 ms against 3 ms).
-        w = jnp.take(self.increments, idx[:, None] + np.arange(3), axis=-2)  # (..., T, 3, 3)
+        # profiled once on 1 201 samples and 103 keys: 34 ms against 3 ms). The three are
+        # three takes stacked, not one gather of an index array ``(T, 3)``: sampling 300
+        # tracks × 100 keys at 1 000 times (float32, alternated in one process) took
+        # 20–23 ms a call against 26–31 ms, the same values to the bit.
+        w = jnp.stack([jnp.take(self.increments, idx + c, axis=-2) for c in range(3)],
+                      axis=-2)  # (..., T, 3, 3)
         e = _exp(w * bt[:, :, None])
         for c in range(3):
             q = _mul(q, e[..., c, :])
