@@ -303,7 +303,6 @@ def test_normalize_derivative_matches_autodiff_of_its_forward(dtype):
     assert float(jnp.max(jnp.abs(got - want) / scale)) < 10 * TOL[jnp.dtype(dtype).name]
 
 
-
 def test_bounded_normalize_matches_normalize_at_ordinary_scales(dtype, debug_nans):
     """rotjax._quat._normalize_bounded (splines' cubics, no rescaling): the values of
     _normalize on quaternions of norm 0.3 to 3, the identity at q = 0, and its closed-form
